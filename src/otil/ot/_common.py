@@ -1,0 +1,116 @@
+"""Input checks and small helpers shared by the solvers of :mod:`otil.ot`.
+
+Every solver takes a cost tensor ``C`` of shape ``(..., n, m)`` and optional
+weights ``a`` of shape ``(..., n)`` and ``b`` of shape ``(..., m)``. Weights are
+non-negative; zeros mark padding (an atom that carries no mass), which is how
+trajectories of different lengths share one batched call. Weights are
+normalised to unit mass per batch element.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+class OTInputError(ValueError):
+    """A solver was given a cost tensor or weights it cannot work with."""
+
+
+@dataclass(frozen=True)
+class SolverInfo:
+    """Diagnostics of one (batched) solve.
+
+    Attributes:
+        iterations: iterations run (the same for every batch element).
+        marginal_error: per batch element, ``|P 1 - a|_1 + |P^T 1 - b|_1``,
+            the total mass misplaced by the returned plan (0 for exact solvers).
+        converged: whether every batch element reached the tolerance.
+        value: per batch element, the objective the solver minimises
+            (``<C, P>`` for linear programs, the GW / GDTW energy otherwise).
+    """
+
+    iterations: int
+    marginal_error: Tensor
+    converged: bool
+    value: Tensor
+
+
+def check_cost(C: Tensor, name: str = "C") -> Tensor:
+    """Return ``C`` as a floating tensor of at least 2 dims, or raise."""
+    if not isinstance(C, Tensor):
+        raise OTInputError(f"{name} must be a torch.Tensor, got {type(C).__name__}")
+    if C.ndim < 2:
+        raise OTInputError(f"{name} must have shape (..., n, m), got shape {tuple(C.shape)}")
+    if C.shape[-1] == 0 or C.shape[-2] == 0:
+        raise OTInputError(f"{name} has an empty side: shape {tuple(C.shape)}")
+    if not C.is_floating_point():
+        C = C.to(torch.get_default_dtype())
+    if not torch.isfinite(C).all():
+        raise OTInputError(f"{name} contains NaN or inf")
+    return C
+
+
+def check_weights(w: Tensor | None, C: Tensor, side: int, name: str) -> Tensor:
+    """Validate weights for dimension ``side`` (-2 rows, -1 columns) of ``C``.
+
+    Returns weights broadcast to ``C.shape[:-2] + (C.shape[side],)`` with unit
+    mass per batch element, on ``C``'s device and dtype.
+    """
+    size = C.shape[side]
+    shape = C.shape[:-2] + (size,)
+    if w is None:
+        return torch.full(shape, 1.0 / size, dtype=C.dtype, device=C.device)
+    if not isinstance(w, Tensor):
+        w = torch.as_tensor(w)
+    w = w.to(dtype=C.dtype, device=C.device)
+    if w.shape[-1:] != (size,):
+        raise OTInputError(
+            f"{name} must have shape (..., {size}) to match C of shape {tuple(C.shape)}, "
+            f"got {tuple(w.shape)}"
+        )
+    if not torch.isfinite(w).all():
+        raise OTInputError(f"{name} contains NaN or inf")
+    if (w < 0).any():
+        raise OTInputError(f"{name} has negative entries; weights must be >= 0")
+    try:
+        w = torch.broadcast_to(w, shape)
+    except RuntimeError:
+        raise OTInputError(
+            f"{name} of shape {tuple(w.shape)} does not broadcast to the batch shape {tuple(shape)}"
+        ) from None
+    mass = w.sum(-1, keepdim=True)
+    if (mass <= 0).any():
+        raise OTInputError(f"{name} has a batch element with zero total mass")
+    return w / mass
+
+
+def flatten_batch(C: Tensor, a: Tensor, b: Tensor) -> tuple[Tensor, Tensor, Tensor, torch.Size]:
+    """Reshape ``(..., n, m)`` inputs to one batch dim ``(B, n, m)``."""
+    batch = C.shape[:-2]
+    n, m = C.shape[-2:]
+    return C.reshape(-1, n, m), a.reshape(-1, n), b.reshape(-1, m), batch
+
+
+def marginal_error(P: Tensor, a: Tensor, b: Tensor) -> Tensor:
+    """``|P 1 - a|_1 + |P^T 1 - b|_1`` per batch element."""
+    return (P.sum(-1) - a).abs().sum(-1) + (P.sum(-2) - b).abs().sum(-1)
+
+
+def lengths_from_weights(w: Tensor, name: str) -> Tensor:
+    """Valid lengths of prefix-masked weights (zeros only as trailing padding).
+
+    The DTW-family solvers align sequences, so padding must sit at the end.
+    """
+    positive = w > 0
+    lengths = positive.sum(-1)
+    idx = torch.arange(w.shape[-1], device=w.device)
+    prefix = idx < lengths[..., None]
+    if not torch.equal(positive, prefix):
+        raise OTInputError(
+            f"{name}: DTW-type solvers need zero weights only as trailing padding "
+            "(a sequence cannot skip steps)"
+        )
+    return lengths
