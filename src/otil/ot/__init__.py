@@ -1,0 +1,30 @@
+"""Optimal-transport solvers on cost tensors: no RL, no environments.
+
+Every solver takes costs (or intra-space costs, for the Gromov solvers) with
+optional leading batch dims and optional weights, and returns an alignment
+matrix of shape ``(..., n, m)``; ``return_info=True`` adds a
+:class:`SolverInfo` (iterations, marginal error, objective value).
+"""
+
+from otil.ot._common import OTInputError, SolverInfo
+from otil.ot.dtw import dtw, gdtw, quadratic_tensor, soft_dtw
+from otil.ot.emd import emd
+from otil.ot.greedy import greedy
+from otil.ot.gromov import gw, gw_energy
+from otil.ot.identity import identity
+from otil.ot.sinkhorn import sinkhorn
+
+__all__ = [
+    "OTInputError",
+    "SolverInfo",
+    "dtw",
+    "emd",
+    "gdtw",
+    "greedy",
+    "gw",
+    "gw_energy",
+    "identity",
+    "quadratic_tensor",
+    "sinkhorn",
+    "soft_dtw",
+]

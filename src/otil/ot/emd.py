@@ -1,0 +1,77 @@
+"""Exact optimal transport (the linear program of Eq. (1) / Eq. (4)).
+
+    P* = argmin_{P >= 0, P 1 = a, P^T 1 = b} <C, P>
+
+For two uniform measures of the same size the optimum is a permutation matrix
+scaled by 1/n (Birkhoff-von Neumann), found by the Jonker-Volgenant assignment
+solver of ``scipy.optimize.linear_sum_assignment`` in O(n^3) with a small
+constant; otherwise POT's network simplex (``ot.emd``) solves the general
+program. Both run in compiled code; batch elements are solved one by one.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, overload
+
+import numpy as np
+import ot as pot
+import torch
+from scipy.optimize import linear_sum_assignment
+from torch import Tensor
+
+from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error
+
+
+def _is_uniform_square(a: np.ndarray, b: np.ndarray) -> bool:
+    n = a.shape[0]
+    return n == b.shape[0] and np.allclose(a, 1.0 / n, rtol=1e-6, atol=0) and np.allclose(b, 1.0 / n, rtol=1e-6, atol=0)
+
+
+def _emd_one(C: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if _is_uniform_square(a, b):
+        rows, cols = linear_sum_assignment(C)
+        P = np.zeros_like(C)
+        P[rows, cols] = 1.0 / C.shape[0]
+        return P
+    # Drop padding before the network simplex: smaller problem, same optimum.
+    ia, ib = np.flatnonzero(a > 0), np.flatnonzero(b > 0)
+    sub = pot.emd(a[ia], b[ib], np.ascontiguousarray(C[np.ix_(ia, ib)]), numItermax=10_000_000)
+    P = np.zeros_like(C)
+    P[np.ix_(ia, ib)] = sub
+    return P
+
+
+@overload
+def emd(C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, return_info: Literal[False] = ...) -> Tensor: ...
+@overload
+def emd(C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, return_info: Literal[True]) -> tuple[Tensor, SolverInfo]: ...
+
+
+@torch.no_grad()
+def emd(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_info: bool = False) -> Tensor | tuple[Tensor, SolverInfo]:
+    """Exact OT plan for a batch of costs ``(..., n, m)``; weights as in :func:`sinkhorn`.
+
+    Solved in float64 and returned in ``C``'s dtype and device.
+    """
+    C = check_cost(C)
+    a = check_weights(a, C, -2, "a")
+    b = check_weights(b, C, -1, "b")
+    Cb, ab, bb, batch = flatten_batch(C, a, b)
+    Cn = Cb.detach().cpu().double().numpy()
+    an = ab.detach().cpu().double().numpy()
+    bn = bb.detach().cpu().double().numpy()
+    # Renormalise in float64 so the simplex sees exactly balanced masses.
+    an = an / an.sum(-1, keepdims=True)
+    bn = bn / bn.sum(-1, keepdims=True)
+    P64 = torch.from_numpy(np.stack([_emd_one(Cn[i], an[i], bn[i]) for i in range(Cn.shape[0])]))
+    P = P64.to(dtype=C.dtype, device=C.device).reshape(C.shape)
+    if not return_info:
+        return P
+    err = marginal_error(P64, torch.from_numpy(an), torch.from_numpy(bn))
+    info = SolverInfo(
+        iterations=1,
+        marginal_error=err.to(C.dtype).reshape(batch),
+        converged=True,
+        value=(C * P).sum((-2, -1)),
+    )
+    return P, info

@@ -1,0 +1,22 @@
+import numpy as np
+import pytest
+import torch
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)
+
+
+def smooth_traj(T: int, d: int, seed: int, noise: float = 0.05) -> np.ndarray:
+    """A smooth random trajectory (T, d): sines of random frequency and phase."""
+    r = np.random.default_rng(seed)
+    t = np.linspace(0, 1, T)[:, None]
+    x = np.sin(2 * np.pi * t * r.uniform(0.5, 2, size=(1, d)) + r.uniform(0, 6, size=(1, d)))
+    return (x + noise * r.normal(size=(T, d))).astype(np.float32)
+
+
+def cosine_cost(X: torch.Tensor, Y: torch.Tensor) -> torch.Tensor:
+    Xn = X / X.norm(dim=-1, keepdim=True)
+    Yn = Y / Y.norm(dim=-1, keepdim=True)
+    return (1 - Xn @ Yn.transpose(-1, -2)).clamp(0, 2)

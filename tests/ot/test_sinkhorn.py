@@ -1,0 +1,103 @@
+import numpy as np
+import ot as pot
+import pytest
+import torch
+
+from otil.ot import OTInputError, sinkhorn
+from tests.conftest import cosine_cost, smooth_traj
+
+
+def pot_plan(C, a, b, eps):
+    return pot.sinkhorn(a, b, C, eps, numItermax=200_000, stopThr=1e-13, method="sinkhorn_log")
+
+
+@pytest.mark.parametrize("n,m,eps", [(7, 9, 0.05), (30, 20, 0.01), (50, 50, 0.1)])
+def test_matches_pot_float64(rng, n, m, eps):
+    C = rng.uniform(0, 2, size=(n, m))
+    a = rng.uniform(0.1, 1, size=n); a /= a.sum()
+    b = rng.uniform(0.1, 1, size=m); b /= b.sum()
+    P = sinkhorn(torch.tensor(C), torch.tensor(a), torch.tensor(b), eps=eps, tol=1e-11, max_iter=100_000)
+    np.testing.assert_allclose(P.numpy(), pot_plan(C, a, b, eps), atol=1e-9)
+
+
+def test_batched_and_padded_match_pot_per_element(rng):
+    B, n, m = 4, 12, 15
+    C = rng.uniform(0, 2, size=(B, n, m))
+    lens_a, lens_b = [12, 8, 5, 12], [15, 15, 3, 9]
+    a = np.zeros((B, n)); b = np.zeros((B, m))
+    for k in range(B):
+        a[k, : lens_a[k]] = 1 / lens_a[k]
+        b[k, : lens_b[k]] = 1 / lens_b[k]
+    P, info = sinkhorn(torch.tensor(C), torch.tensor(a), torch.tensor(b), eps=0.02, tol=1e-11, max_iter=100_000, return_info=True)
+    assert info.converged
+    for k in range(B):
+        ref = pot_plan(C[k, : lens_a[k], : lens_b[k]], a[k, : lens_a[k]], b[k, : lens_b[k]], 0.02)
+        np.testing.assert_allclose(P[k, : lens_a[k], : lens_b[k]].numpy(), ref, atol=1e-9)
+        assert P[k, lens_a[k]:].abs().max() == 0 if lens_a[k] < n else True
+        assert P[k, :, lens_b[k]:].abs().max() == 0 if lens_b[k] < m else True
+
+
+def test_leading_batch_dims_and_broadcast_weights(rng):
+    C = torch.tensor(rng.uniform(0, 2, size=(2, 3, 6, 5)))
+    P = sinkhorn(C, eps=0.05, tol=1e-10, max_iter=10_000)
+    assert P.shape == C.shape
+    flat = sinkhorn(C.reshape(6, 6, 5), eps=0.05, tol=1e-10, max_iter=10_000)
+    torch.testing.assert_close(P.reshape(6, 6, 5), flat)
+
+
+def test_float32_cosine_eps_001_no_underflow():
+    # Costs in [0, 2] at eps = 0.01: the naive kernel exp(-C/eps) underflows in float32.
+    X = torch.tensor(np.stack([smooth_traj(300, 24, s) for s in range(3)]))
+    Y = torch.tensor(smooth_traj(250, 24, 99))[None]
+    C = cosine_cost(Y, X)
+    assert torch.exp(-C / 0.01).min() == 0  # the naive kernel really underflows
+    P, info = sinkhorn(C, eps=0.01, tol=1e-4, return_info=True)
+    assert P.dtype == torch.float32 and torch.isfinite(P).all()
+    assert info.converged and info.marginal_error.max() < 1e-4
+    ref = np.stack([pot_plan(C[k].double().numpy(), np.ones(250) / 250, np.ones(300) / 300, 0.01) for k in range(3)])
+    assert np.abs(P.double().numpy() - ref).sum((1, 2)).max() < 1e-3
+
+
+def test_log_and_stabilized_methods_agree(rng):
+    C = torch.tensor(rng.uniform(0, 2, size=(3, 40, 30)))
+    P1 = sinkhorn(C, eps=0.01, tol=1e-10, max_iter=20_000)
+    P2 = sinkhorn(C, eps=0.01, tol=1e-10, max_iter=20_000, method="log")
+    torch.testing.assert_close(P1, P2, atol=1e-8, rtol=0)
+
+
+def test_overrelaxation_is_faster_and_same_answer():
+    C = cosine_cost(torch.tensor(smooth_traj(200, 8, 1))[None], torch.tensor(smooth_traj(200, 8, 2))[None]).double()
+    P1, i1 = sinkhorn(C, eps=0.01, tol=1e-6, omega=1.0, max_iter=50_000, return_info=True)
+    P2, i2 = sinkhorn(C, eps=0.01, tol=1e-6, return_info=True)
+    assert i2.iterations < i1.iterations / 2
+    assert (P1 - P2).abs().sum() < 1e-5
+
+
+def test_large_omega_is_rolled_back_not_diverging(rng):
+    C = torch.tensor(rng.uniform(0, 2, size=(2, 60, 60)))
+    P, info = sinkhorn(C, eps=0.01, omega=1.99, tol=1e-8, max_iter=20_000, return_info=True)
+    assert torch.isfinite(P).all() and info.converged
+
+
+def test_huge_cost_scale_is_finite():
+    C = torch.tensor([[0.0, 1e4], [1e4, 0.0]], dtype=torch.float32)
+    P = sinkhorn(C, eps=0.01)
+    torch.testing.assert_close(P, torch.tensor([[0.5, 0.0], [0.0, 0.5]]))
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(C=torch.tensor([[float("nan"), 1.0]])), "NaN"),
+        (dict(C=torch.zeros(0, 3)), "empty"),
+        (dict(C=torch.zeros(3)), "shape"),
+        (dict(C=torch.zeros(2, 2), a=torch.tensor([1.0, -1.0])), "negative"),
+        (dict(C=torch.zeros(2, 2), a=torch.tensor([0.0, 0.0])), "zero total mass"),
+        (dict(C=torch.zeros(2, 2), b=torch.ones(3)), "shape"),
+        (dict(C=torch.zeros(2, 2), eps=0.0), "eps"),
+        (dict(C=torch.zeros(2, 2), omega=2.5), "omega"),
+    ],
+)
+def test_bad_input(kwargs, match):
+    with pytest.raises(OTInputError, match=match):
+        sinkhorn(**kwargs)
