@@ -51,23 +51,26 @@ def emd(C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, return_inf
 def emd(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_info: bool = False) -> Tensor | tuple[Tensor, SolverInfo]:
     """Exact OT plan for a batch of costs ``(..., n, m)``; weights as in :func:`sinkhorn`.
 
-    Solved in float64 and returned in ``C``'s dtype and device.
+    Solved in float64, one batch element at a time; returned in ``C``'s dtype
+    and device.
     """
     C = check_cost(C)
     a = check_weights(a, C, -2, "a")
     b = check_weights(b, C, -1, "b")
     Cb, ab, bb, batch = flatten_batch(C, a, b)
-    Cn = Cb.detach().cpu().double().numpy()
     an = ab.detach().cpu().double().numpy()
     bn = bb.detach().cpu().double().numpy()
     # Renormalise in float64 so the simplex sees exactly balanced masses.
     an = an / an.sum(-1, keepdims=True)
     bn = bn / bn.sum(-1, keepdims=True)
-    P64 = torch.from_numpy(np.stack([_emd_one(Cn[i], an[i], bn[i]) for i in range(Cn.shape[0])]))
-    P = P64.to(dtype=C.dtype, device=C.device).reshape(C.shape)
+    # One batch element at a time in float64: memory stays at C plus the plan.
+    Pb = torch.zeros(Cb.shape, dtype=C.dtype)
+    for i in range(Cb.shape[0]):
+        Pb[i] = torch.from_numpy(_emd_one(Cb[i].detach().cpu().double().numpy(), an[i], bn[i]))
+    P = Pb.to(device=C.device).reshape(C.shape)
     if not return_info:
         return P
-    err = marginal_error(P64, torch.from_numpy(an), torch.from_numpy(bn))
+    err = marginal_error(Pb.double(), torch.from_numpy(an), torch.from_numpy(bn))
     info = SolverInfo(
         iterations=1,
         marginal_error=err.to(C.dtype).reshape(batch),

@@ -28,15 +28,19 @@ from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch
 
 
 def greedy_plan_numpy(C: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The greedy coupling for a batch ``C (B, n, m)``, float64, vectorised over B."""
+    """The greedy coupling for a batch ``C (B, n, m)``, vectorised over B.
+
+    Masses are tracked in float64; the plan has C's dtype. Rows of C are read
+    one at a time, so no float64 copy of C is made (memory: C and P only).
+    """
     B, n, m = C.shape
-    P = np.zeros_like(C)
-    left_b = b.copy()
+    P = np.zeros(C.shape, dtype=C.dtype)
+    left_b = b.astype(np.float64)
     rows = np.arange(B)
     tiny = 1e-15
     for i in range(n):
         need = a[:, i].copy()
-        Ci = C[:, i, :]
+        Ci = C[:, i, :].astype(np.float64)
         while True:
             active = need > tiny
             if not active.any():
@@ -64,7 +68,7 @@ def greedy(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, retur
     """PWIL's greedy coupling for a batch of costs ``(..., n, m)``.
 
     Rows are visited in index order (time order of the agent trajectory).
-    Computed in float64 and returned in ``C``'s dtype and device.
+    Masses are tracked in float64; the plan has ``C``'s dtype and device.
     """
     C = check_cost(C)
     a = check_weights(a, C, -2, "a")
@@ -73,10 +77,10 @@ def greedy(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, retur
     an = ab.detach().cpu().double().numpy()
     bn = bb.detach().cpu().double().numpy()
     an, bn = an / an.sum(-1, keepdims=True), bn / bn.sum(-1, keepdims=True)
-    P64 = torch.from_numpy(greedy_plan_numpy(Cb.detach().cpu().double().numpy(), an, bn))
-    P = P64.to(dtype=C.dtype, device=C.device).reshape(C.shape)
+    Pn = torch.from_numpy(greedy_plan_numpy(Cb.detach().cpu().numpy(), an, bn))
+    P = Pn.to(device=C.device).reshape(C.shape)
     if not return_info:
         return P
-    err = marginal_error(P64, torch.from_numpy(an), torch.from_numpy(bn))
+    err = marginal_error(Pn.double(), torch.from_numpy(an), torch.from_numpy(bn))
     info = SolverInfo(iterations=Cb.shape[-2], marginal_error=err.to(C.dtype).reshape(batch), converged=True, value=(C * P).sum((-2, -1)))
     return P, info

@@ -75,22 +75,26 @@ def _mv(K: Tensor, v: Tensor, transpose: bool = False) -> Tensor:
     return torch.bmm(Kt, v.unsqueeze(-1)).squeeze(-1)
 
 
-def _kernel(alpha: Tensor, beta: Tensor, Cs: Tensor) -> Tensor:
-    """exp(alpha_i + beta_j - Cs_ij), floored at exp(_LOG_FLOOR); potentials in units of eps."""
-    X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(Cs)
+def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float) -> Tensor:
+    """exp(alpha_i + beta_j - C_ij / eps), floored at exp(_LOG_FLOOR); potentials in units of eps.
+
+    Built in one new tensor with in-place passes: the solver's memory stays at
+    about two cost tensors (C and K).
+    """
+    X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps)
     return X.clamp_(min=_LOG_FLOOR).exp_()
 
 
-def _plan(alpha: Tensor, beta: Tensor, Cs: Tensor, row_pad: Tensor, col_pad: Tensor) -> Tensor:
+def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, row_pad: Tensor, col_pad: Tensor) -> Tensor:
     """The plan for potentials alpha, beta, with padded rows and columns exactly 0."""
-    P = _kernel(alpha, beta, Cs)
+    P = _kernel(alpha, beta, C, eps)
     return P.masked_fill_(row_pad.unsqueeze(-1) | col_pad.unsqueeze(-2), 0.0)
 
 
-def _log_step(alpha: Tensor, beta: Tensor, Cs: Tensor, la: Tensor, lb: Tensor) -> tuple[Tensor, Tensor]:
-    """One log-domain Sinkhorn iteration (always finite)."""
-    alpha = la - torch.logsumexp(beta.unsqueeze(-2) - Cs, dim=-1)
-    beta = lb - torch.logsumexp(alpha.unsqueeze(-1) - Cs, dim=-2)
+def _log_step(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, la: Tensor, lb: Tensor) -> tuple[Tensor, Tensor]:
+    """One log-domain Sinkhorn iteration (always finite), one batch element at a time for memory."""
+    alpha = torch.stack([la[k] - torch.logsumexp(beta[k] - C[k] / eps, dim=-1) for k in range(C.shape[0])])
+    beta = torch.stack([lb[k] - torch.logsumexp(alpha[k].unsqueeze(-1) - C[k] / eps, dim=-2) for k in range(C.shape[0])])
     return alpha, beta
 
 
@@ -156,7 +160,7 @@ def sinkhorn(
     a = check_weights(a, C, -2, "a")
     b = check_weights(b, C, -1, "b")
     Cb, ab, bb, batch = flatten_batch(C, a, b)
-    Cs = Cb / float(eps)  # potentials below are in units of eps
+    eps = float(eps)  # the potentials alpha, beta below are in units of eps
     la, lb = _safe_log(ab), _safe_log(bb)
     row_pad, col_pad = ab <= 0, bb <= 0
     a_safe = ab.masked_fill(row_pad, 1.0)
@@ -166,7 +170,7 @@ def sinkhorn(
 
     # First iteration in the log domain: every row and column of the first
     # stabilised kernel then carries mass, whatever the scale of C / eps.
-    alpha, beta = _log_step(torch.zeros_like(ab), torch.zeros_like(bb), Cs, la, lb)
+    alpha, beta = _log_step(torch.zeros_like(ab), torch.zeros_like(bb), Cb, eps, la, lb)
     it = 1
     K: Tensor | None = None
     Kv: Tensor | None = None  # K @ 1 for the current K, when known
@@ -177,11 +181,11 @@ def sinkhorn(
         it += steps
         if method == "log":
             for _ in range(steps):
-                alpha, beta = _log_step(alpha, beta, Cs, la, lb)
-            err = marginal_error(_plan(alpha, beta, Cs, row_pad, col_pad), ab, bb)
+                alpha, beta = _log_step(alpha, beta, Cb, eps, la, lb)
+            err = marginal_error(_plan(alpha, beta, Cb, eps, row_pad, col_pad), ab, bb)
         else:
             if K is None:
-                K, drift, Kv = _kernel(alpha, beta, Cs), 0.0, None
+                K, drift, Kv = _kernel(alpha, beta, Cb, eps), 0.0, None
             u, v = u_init, v_init
             for step in range(steps):
                 if step or Kv is None:
@@ -219,13 +223,14 @@ def sinkhorn(
             else:  # plain Sinkhorn failed in float arithmetic: log-domain steps
                 K = None
                 for _ in range(steps):
-                    alpha, beta = _log_step(alpha, beta, Cs, la, lb)
-                err = marginal_error(_plan(alpha, beta, Cs, row_pad, col_pad), ab, bb)
+                    alpha, beta = _log_step(alpha, beta, Cb, eps, la, lb)
+                err = marginal_error(_plan(alpha, beta, Cb, eps, row_pad, col_pad), ab, bb)
         prev_err = float(err.max())
         if prev_err < tol:
             break
 
-    P = _plan(alpha, beta, Cs, row_pad, col_pad)
+    K = Kv = None  # free the kernel before the plan is built
+    P = _plan(alpha, beta, Cb, eps, row_pad, col_pad)
     err = marginal_error(P, ab, bb)
     P = P.reshape(C.shape)
     if not return_info:

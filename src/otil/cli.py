@@ -1,0 +1,99 @@
+"""The ``otil`` command line. Subcommands are thin: parse, call a library function.
+
+Today: ``otil rewards-demo`` (the OT rewarders on a built-in toy task) and
+``otil presets`` (Table 1 as the rewarders resolve it). Training, experts,
+demonstrations, sweeps and reports arrive with the training loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from otil import __version__
+
+
+def toy_trajectory(T: int, *, angle: float, noise: float = 0.0, seed: int = 0) -> np.ndarray:
+    """A point moving at unit speed from the origin in direction ``angle`` (Figure 3's trajectories)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, T)[:, None]
+    x = t * np.array([[np.cos(angle), np.sin(angle)]])
+    return (x + noise * rng.normal(size=x.shape)).astype(np.float32)
+
+
+def _rewards_demo(args: argparse.Namespace) -> int:
+    from otil.rewards import make_rewarder
+
+    angles = [0.0, 0.1, 0.2, 0.3]
+    demos = [toy_trajectory(args.T, angle=a, noise=0.01, seed=i) for i, a in enumerate(angles)]
+    agents = {
+        "expert-like (angle 0.1)": toy_trajectory(args.T, angle=0.1, noise=0.01, seed=10),
+        "wrong way (angle 2.0)": toy_trajectory(args.T, angle=2.0, noise=0.01, seed=11),
+        "standing still": np.zeros((args.T, 2), np.float32) + 0.01 * np.random.default_rng(12).normal(size=(args.T, 2)).astype(np.float32),
+    }
+    presets = args.preset or ["otil", "pwil", "sil", "gwil", "gdtw"]
+    print(f"otil {__version__}: OT imitation rewards on a toy task")
+    print(f"{len(demos)} expert demos: points moving from the origin at angles {angles} ({args.T} steps each)\n")
+    header = f"{'preset':8s}" + "".join(f"{name:>26s}" for name in agents)
+    print(header + "\n" + "-" * len(header))
+    for preset in presets:
+        rewarder = make_rewarder(preset, demos)
+        cells = []
+        for obs in agents.values():
+            r = rewarder(obs)
+            cells.append(f"{r.sum():>14.3f} (demo {rewarder.last_info['chosen'][0]})")
+        print(f"{preset:8s}" + "".join(f"{c:>26s}" for c in cells))
+    print("\nEach cell: the episode's summed imitation reward (higher is closer to the experts) and the")
+    print("closest demo. The Wasserstein rewarders rank the expert-like agent first. The Gromov ones")
+    print("(gwil, gdtw) compare shapes up to isometry, so a rotated copy of the experts (the wrong-way")
+    print("agent) scores as well as the expert-like one: the invariance behind cross-domain imitation.")
+    return 0
+
+
+def _presets(args: argparse.Namespace) -> int:
+    from otil.rewards import PRESETS, preset_defaults
+
+    keys = ["preprocessor", "cost", "solver", "squash", "aggregate", "top_k", "scale", "num_demos"]
+    print(f"{'preset':8s} " + " ".join(f"{k:>18s}" for k in keys))
+    for p in PRESETS:
+        d = preset_defaults(p, pixels=args.pixels)
+        print(f"{p:8s} " + " ".join(f"{str(d[k]):>18s}" for k in keys))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="otil",
+        description="Imitation learning from observations with optimal transport "
+        "('A Deeper Look at Optimal Transport for Imitation Learning').",
+    )
+    parser.add_argument("--version", action="version", version=f"otil {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    demo = sub.add_parser("rewards-demo", help="print the rewards of every preset on a built-in toy task",
+                          description="Score three toy agents against four toy expert demonstrations with each "
+                          "rewarder preset (Table 1) and print the summed rewards.")
+    demo.add_argument("--preset", action="append", help="only this preset (repeatable); default: all")
+    demo.add_argument("--T", type=int, default=100, help="steps per trajectory (default 100)")
+    demo.set_defaults(func=_rewards_demo)
+    pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
+    pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
+    pre.set_defaults(func=_presets)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    if getattr(args, "T", 2) < 2:
+        parser.error("--T must be >= 2")
+    return int(args.func(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

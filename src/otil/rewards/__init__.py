@@ -1,0 +1,20 @@
+"""The OT reward framework of Section 3 (Figure 1, Table 1) and its presets.
+
+    rewarder = make_rewarder("otil", demos)          # demos: list of (T_i, d)
+    rewards = rewarder(agent_obs)                    # (T,) float32
+    rewarder.last_info                               # chosen demos, costs, solver diagnostics
+"""
+
+from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
+from otil.rewards.costs import COSTS, cosine, euclidean, sqeuclidean
+from otil.rewards.errors import RewarderInputError
+from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocessor
+from otil.rewards.presets import OVERRIDES, PRESETS, SCALES, make_rewarder, preset_defaults
+from otil.rewards.rewarder import GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig
+from otil.rewards.squash import SQUASHES, squash
+
+__all__ = [
+    "AGGREGATES", "COSTS", "GROMOV_SOLVERS", "OVERRIDES", "PREPROCESSORS", "PRESETS", "SCALES", "SOLVERS",
+    "SQUASHES", "Preprocessor", "Rewarder", "RewarderConfig", "RewarderInputError", "aggregate", "concat_demos",
+    "cosine", "euclidean", "make_preprocessor", "make_rewarder", "preset_defaults", "sqeuclidean", "squash",
+]

@@ -1,0 +1,41 @@
+"""Aggregation of the rewards given by N demonstrations (Section 3, "Aggregation").
+
+Input: per-demo rewards R of shape (N, T) and per-demo OT costs (N,) (the
+objective each solve reached: <C, P*> or the GW/GDTW energy).
+
+- ``mean``: Eq. (7), r_t = (1/N) sum_n R_nt (SIL).
+- ``argmax``: the rewards of the closest demo (smallest OT cost).
+- ``topk``: Eq. (12), the mean over the K closest demos (OTIL).
+- ``concat``: PWIL's choice; it acts *before* solving (the demos are
+  concatenated and subsampled into one expert trajectory, see
+  :func:`concat_demos`), so here N = 1 and it is the identity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+AGGREGATES = ("mean", "argmax", "topk", "concat")
+
+
+def aggregate(R: Tensor, costs: Tensor, *, kind: str, top_k: int) -> tuple[Tensor, list[int]]:
+    """Combine per-demo rewards; returns (rewards (T,), indices of the demos used)."""
+    N = R.shape[0]
+    if kind in ("mean", "concat"):
+        return R.mean(0), list(range(N))
+    k = 1 if kind == "argmax" else top_k
+    # stable sort: ties go to the earlier demo
+    order = torch.sort(costs, stable=True).indices[:k]
+    return R[order].mean(0), [int(i) for i in order]
+
+
+def concat_demos(demos: list[np.ndarray], *, stride: int) -> np.ndarray:
+    """PWIL's expert measure: every ``stride``-th step of each demo, concatenated.
+
+    The default stride N (the number of demos) subsamples the concatenation to
+    about one trajectory's length, "the same shape as a single agent
+    trajectory" (Section 3). Each demo keeps its first observation.
+    """
+    return np.concatenate([np.asarray(d)[::stride] for d in demos])

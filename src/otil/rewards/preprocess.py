@@ -1,0 +1,358 @@
+"""Preprocessors f_phi (Section 3, "Preprocessor"; Section 3.1).
+
+A preprocessor maps a trajectory ``(T, ...)`` of observations to embeddings
+``(T, k)``. The rewarder passes expert demonstrations and agent rollouts through
+the *same instance*, so both sides always live in the same space.
+
+Life cycle, driven by :class:`otil.rewards.Rewarder`:
+
+1. ``fit_demos(demos)`` once, when the rewarder is built;
+2. per agent episode, ``observe(agent_obs)`` (rolling statistics), then
+   ``transform`` of the agent trajectory and, when ``version`` changed, of
+   the demos (expert embeddings are cached between versions);
+3. ``sync(encoder)`` from the training loop, every P episodes, for the
+   encoder-based preprocessors; ``adversarial_update`` for the discriminator.
+
+Names (``PREPROCESSORS``): identity, expert_standardize (Eq. 2, PWIL),
+agent_standardize (Eq. 9, OTIL from states), target_encoder (Eq. 10, OTIL from
+pixels), encoder, random_encoder, discriminator (SIL).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from otil.nn import MLP, ConvEncoder
+from otil.ot import sinkhorn
+from otil.rewards.costs import cosine
+from otil.rewards.errors import RewarderInputError
+
+_MIN_STD = 1e-6
+_CHUNK = 512  # frames per encoder forward pass
+
+
+def _as_float(x: np.ndarray | Tensor, device: torch.device) -> Tensor:
+    t = torch.as_tensor(x, device=device)
+    return t if t.is_floating_point() else t.float()
+
+
+def _std_floor(std: Tensor) -> Tensor:
+    """Constant dimensions get scale 1 (as scikit-learn's StandardScaler), never 0."""
+    return torch.where(std < _MIN_STD, torch.ones_like(std), std)
+
+
+class Preprocessor:
+    """Base class: the identity map on state vectors."""
+
+    name = "identity"
+    pixels_ok = False
+    #: the map never changes between agent episodes unless ``version`` moves
+    always_recompute = False
+
+    def __init__(self, *, device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.version = 0
+
+    def check_obs(self, obs_shape: tuple[int, ...], what: str) -> None:
+        if len(obs_shape) != 1 and not self.pixels_ok:
+            raise RewarderInputError(
+                f"preprocessor {self.name!r} works on state vectors, but {what} has per-step shape "
+                f"{obs_shape} (pixels?); for pixels use target_encoder, encoder, random_encoder or discriminator"
+            )
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        """Called once with the demonstrations."""
+
+    def observe(self, agent_obs: np.ndarray) -> None:
+        """Called with each agent trajectory, before it is transformed."""
+
+    def transform(self, x: np.ndarray | Tensor) -> Tensor:
+        """Embed a trajectory ``(T, ...)`` -> ``(T, k)`` float tensor."""
+        return _as_float(x, self.device).reshape(len(x), -1)
+
+    def sync(self, encoder: nn.Module) -> None:
+        """Receive the agent's encoder (encoder-based preprocessors only)."""
+
+    def adversarial_update(self, agent_obs: np.ndarray, demos: list[np.ndarray]) -> dict[str, float]:
+        """One training step of the preprocessor's own networks (discriminator only)."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"version": self.version}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.version = int(state["version"])
+
+
+class ExpertStandardize(Preprocessor):
+    """Eq. (2) with fixed statistics of the expert demonstrations (PWIL).
+
+    m and sigma are the per-dimension mean and standard deviation over the
+    concatenation of all demonstrations, computed once.
+    """
+
+    name = "expert_standardize"
+
+    def __init__(self, *, device: str | torch.device = "cpu") -> None:
+        super().__init__(device=device)
+        self.mean: Tensor | None = None
+        self.std: Tensor | None = None
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        X = torch.cat([_as_float(d, self.device) for d in demos])
+        self.mean, self.std = X.mean(0), _std_floor(X.std(0, unbiased=False))
+        self.version += 1
+
+    def transform(self, x: np.ndarray | Tensor) -> Tensor:
+        assert self.mean is not None and self.std is not None, "fit_demos first"
+        t = _as_float(x, self.device)
+        if t.shape[-1] != self.mean.shape[0]:
+            raise RewarderInputError(
+                f"{self.name}: trajectory has dimension {t.shape[-1]} but the demos have "
+                f"{self.mean.shape[0]}; standardisation needs one space (use preprocessor='identity' "
+                "for cross-domain Gromov solvers)"
+            )
+        return (t - self.mean) / self.std
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"version": self.version, "mean": self.mean, "std": self.std}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.version, self.mean, self.std = int(state["version"]), state["mean"], state["std"]
+
+
+class AgentStandardize(ExpertStandardize):
+    """Eq. (9): rolling statistics of the current agent trajectory (OTIL, states).
+
+    Every ``update_every`` (P) agent episodes, m and sigma are recomputed from
+    that episode's observations; expert and agent are both scaled by them. The
+    min and max of sigma at each refresh are kept in ``std_history`` (Figure 2).
+    """
+
+    name = "agent_standardize"
+
+    def __init__(self, *, update_every: int = 1, device: str | torch.device = "cpu") -> None:
+        super().__init__(device=device)
+        if update_every < 1:
+            raise RewarderInputError(f"update_every must be >= 1, got {update_every}")
+        self.update_every = update_every
+        self.episodes = 0
+        self.std_history: list[tuple[int, float, float]] = []
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        self.dim = int(np.asarray(demos[0]).shape[-1])
+
+    def observe(self, agent_obs: np.ndarray) -> None:
+        if self.episodes % self.update_every == 0 or self.mean is None:
+            X = _as_float(agent_obs, self.device)
+            if X.shape[-1] != self.dim:
+                raise RewarderInputError(
+                    f"{self.name}: agent observations have dimension {X.shape[-1]} but the demos have {self.dim}"
+                )
+            std = X.std(0, unbiased=False)
+            self.std_history.append((self.episodes, float(std.min()), float(std.max())))
+            self.mean, self.std = X.mean(0), _std_floor(std)
+            self.version += 1
+        self.episodes += 1
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "episodes": self.episodes, "std_history": list(self.std_history)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.episodes = int(state["episodes"])
+        self.std_history = list(state["std_history"])
+
+
+class EncoderPreprocessor(Preprocessor):
+    """Embeddings by a torch module h: f(o) = h(o), for pixels (or states).
+
+    Modes:
+      - ``target_encoder``: Eq. (10), a slow copy h_theta_bar of the agent's
+        encoder, refreshed by ``sync(agent.encoder)`` (the loop calls it every
+        P episodes). Expert embeddings are cached until the next sync.
+      - ``encoder``: the agent's live encoder itself (no target network), so
+        expert embeddings are recomputed for every episode.
+      - ``random_encoder``: a randomly initialised copy, frozen forever.
+    """
+
+    pixels_ok = True
+
+    def __init__(self, *, mode: str, encoder: nn.Module | None = None, seed: int = 0, device: str | torch.device = "cpu") -> None:
+        super().__init__(device=device)
+        self.name = mode
+        self.seed = seed
+        self.always_recompute = mode == "encoder"
+        self.net: nn.Module | None = None
+        if encoder is not None:
+            self.sync(encoder)
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        if self.net is None and self.name == "random_encoder":
+            shape = tuple(np.asarray(demos[0]).shape[1:])
+            with torch.random.fork_rng():
+                torch.manual_seed(self.seed)
+                if len(shape) == 3:
+                    net: nn.Module = ConvEncoder(obs_shape=shape)  # type: ignore[arg-type]
+                else:
+                    net = MLP(in_dim=int(np.prod(shape)), out_dim=50)
+            self.net = net.to(self.device)
+            self.version += 1
+
+    def sync(self, encoder: nn.Module) -> None:
+        if self.name == "encoder":
+            self.net = encoder
+        elif self.name == "target_encoder":
+            if self.net is None:
+                self.net = copy.deepcopy(encoder).to(self.device)
+            else:
+                self.net.load_state_dict(encoder.state_dict())
+        elif self.net is None:  # random_encoder: the architecture, re-initialised once
+            net = copy.deepcopy(encoder).to(self.device)
+            with torch.random.fork_rng():
+                torch.manual_seed(self.seed)
+                for m in net.modules():
+                    if hasattr(m, "reset_parameters"):
+                        m.reset_parameters()
+            self.net = net
+        else:
+            return
+        self.version += 1
+
+    @torch.no_grad()
+    def transform(self, x: np.ndarray | Tensor) -> Tensor:
+        if self.net is None:
+            raise RewarderInputError(
+                f"preprocessor {self.name!r} has no encoder yet: pass encoder=... to make_rewarder "
+                "or call rewarder.sync(agent.encoder) before the first episode"
+            )
+        dev = next(iter(self.net.parameters())).device
+        t = torch.as_tensor(x)
+        out = [self.net(t[i : i + _CHUNK].to(dev)).flatten(1).float() for i in range(0, len(t), _CHUNK)]
+        return torch.cat(out).to(self.device)
+
+    def state_dict(self) -> dict[str, Any]:
+        net = None if (self.net is None or self.name == "encoder") else self.net.state_dict()
+        return {"version": self.version, "net": net}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.version = int(state["version"])
+        if state["net"] is not None and self.net is not None:
+            self.net.load_state_dict(state["net"])
+
+
+class Discriminator(Preprocessor):
+    """SIL's adversarially trained features (Papagiannis & Li 2020).
+
+    A critic f_phi is trained to *maximise* the entropic OT cost between agent
+    and expert embeddings, W_eps(f_phi(o^a), f_phi(o^e)) with the cosine cost,
+    so that the reward's features separate agent from expert. By the envelope
+    theorem the gradient is that of <C_phi, P*> with the plan P* held fixed.
+    States use an MLP, pixels DrQ-v2's conv encoder plus a linear head.
+    """
+
+    name = "discriminator"
+    pixels_ok = True
+
+    def __init__(
+        self,
+        *,
+        feature_dim: int = 50,
+        hidden: int = 256,
+        lr: float = 1e-4,
+        eps: float = 0.01,
+        net: nn.Module | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        super().__init__(device=device)
+        self.feature_dim, self.hidden, self.lr, self.eps, self.seed = feature_dim, hidden, lr, eps, seed
+        self.net = net.to(self.device) if net is not None else None
+        self.opt: torch.optim.Optimizer | None = None
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        if self.net is None:
+            shape = tuple(np.asarray(demos[0]).shape[1:])
+            with torch.random.fork_rng():
+                torch.manual_seed(self.seed)
+                if len(shape) == 3:
+                    enc = ConvEncoder(obs_shape=shape)  # type: ignore[arg-type]
+                    net: nn.Module = nn.Sequential(enc, nn.Linear(enc.repr_dim, self.feature_dim))
+                else:
+                    net = MLP(in_dim=int(np.prod(shape)), out_dim=self.feature_dim, hidden=self.hidden)
+            self.net = net.to(self.device)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=self.lr)
+        self.version += 1
+
+    def _embed(self, x: np.ndarray | Tensor) -> Tensor:
+        assert self.net is not None
+        t = torch.as_tensor(x, device=self.device)
+        t = t.float() if len(t.shape) == 2 else t
+        return self.net(t).flatten(1)
+
+    @torch.no_grad()
+    def transform(self, x: np.ndarray | Tensor) -> Tensor:
+        return torch.cat([self._embed(torch.as_tensor(x)[i : i + _CHUNK]) for i in range(0, len(x), _CHUNK)])
+
+    def adversarial_update(self, agent_obs: np.ndarray, demos: list[np.ndarray]) -> dict[str, float]:
+        assert self.net is not None and self.opt is not None
+        fa = self._embed(agent_obs)
+        losses = []
+        for demo in demos:
+            C = cosine(fa, self._embed(demo))
+            P = sinkhorn(C.detach(), eps=self.eps)
+            losses.append((C * P).sum())
+        ot_cost = torch.stack(losses).mean()
+        self.opt.zero_grad(set_to_none=True)
+        (-ot_cost).backward()
+        self.opt.step()
+        self.version += 1
+        return {"discriminator_ot_cost": float(ot_cost)}
+
+    def state_dict(self) -> dict[str, Any]:
+        assert self.net is not None and self.opt is not None
+        return {"version": self.version, "net": self.net.state_dict(), "opt": self.opt.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        assert self.net is not None and self.opt is not None
+        self.version = int(state["version"])
+        self.net.load_state_dict(state["net"])
+        self.opt.load_state_dict(state["opt"])
+
+
+PREPROCESSORS = (
+    "identity",
+    "expert_standardize",
+    "agent_standardize",
+    "discriminator",
+    "target_encoder",
+    "encoder",
+    "random_encoder",
+)
+
+
+def make_preprocessor(
+    name: str,
+    *,
+    encoder: nn.Module | None = None,
+    update_every: int = 1,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> Preprocessor:
+    """Build a preprocessor by its name in ``PREPROCESSORS``."""
+    if name == "identity":
+        return Preprocessor(device=device)
+    if name == "expert_standardize":
+        return ExpertStandardize(device=device)
+    if name == "agent_standardize":
+        return AgentStandardize(update_every=update_every, device=device)
+    if name in ("target_encoder", "encoder", "random_encoder"):
+        return EncoderPreprocessor(mode=name, encoder=encoder, seed=seed, device=device)
+    if name == "discriminator":
+        return Discriminator(net=encoder, seed=seed, device=device)
+    raise RewarderInputError(f"unknown preprocessor {name!r}; valid: {', '.join(PREPROCESSORS)}")

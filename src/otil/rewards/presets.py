@@ -1,0 +1,129 @@
+"""Presets: Table 1 row by row, with the defaults of Table 2.
+
+| preset | preprocessor                 | solver   | cost      | squash      | aggregate |
+|--------|------------------------------|----------|-----------|-------------|-----------|
+| pwil   | expert_standardize           | greedy   | euclidean | exp (5, 5)  | concat    |
+| sil    | discriminator                | sinkhorn | cosine    | linear      | mean      |
+| gwil   | identity                     | gw       | euclidean | linear      | 1 demo    |
+| gdtw   | identity                     | gdtw     | euclidean | linear      | 1 demo    |
+| otil   | agent_standardize / target_encoder (pixels) | sinkhorn | cosine | linear | topk |
+
+Table 1's "None" squashing is the linear s(x) = alpha x with the setting's
+reward scale alpha (Table 2: 10 for DMC states, 200 for DMC pixels, 1000 for
+Atari), so every method is trained at the same reward scale. OTIL's top-K is 3
+from states and 1 from pixels (Table 2). PWIL keeps its own alpha = 5 and
+beta = 5 (Dadashi et al. 2021). Whether the demos are pixels is read from
+their shape: (T, C, H, W).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from torch import nn
+
+from otil.rewards.aggregate import AGGREGATES
+from otil.rewards.costs import COSTS
+from otil.rewards.errors import RewarderInputError
+from otil.rewards.preprocess import PREPROCESSORS
+from otil.rewards.rewarder import GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays
+from otil.rewards.squash import SQUASHES
+
+PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
+
+#: reward scale alpha of Table 2, by setting
+SCALES = {"states": 10.0, "pixels": 200.0, "atari": 1000.0}
+
+OVERRIDES = (
+    "preprocessor", "cost", "solver", "squash", "aggregate", "top_k", "scale", "beta", "eps",
+    "num_demos", "update_every", "subsample", "max_iter", "tol",
+)
+
+_CHOICES = {
+    "preprocessor": PREPROCESSORS,
+    "cost": tuple(COSTS),
+    "solver": SOLVERS,
+    "squash": SQUASHES,
+    "aggregate": AGGREGATES,
+}
+
+
+def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) -> dict[str, Any]:
+    """The resolved Table 1 / Table 2 choices of ``preset`` for states or pixels."""
+    if preset not in PRESETS:
+        raise RewarderInputError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
+    setting = setting or ("pixels" if pixels else "states")
+    if setting not in SCALES:
+        raise RewarderInputError(f"unknown setting {setting!r}; valid: {', '.join(SCALES)}")
+    common = dict(scale=SCALES[setting], beta=5.0, eps=None, top_k=1, num_demos=None, update_every=1,
+                  subsample=None, max_iter=None, tol=None, squash="linear")
+    if preset == "otil":
+        return {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize",
+                "cost": "cosine", "solver": "sinkhorn", "aggregate": "topk", "top_k": 1 if pixels else 3}
+    if preset == "pwil":
+        return {**common, "preprocessor": "expert_standardize", "cost": "euclidean", "solver": "greedy",
+                "squash": "exp", "scale": 5.0, "beta": 5.0, "aggregate": "concat"}
+    if preset == "sil":
+        return {**common, "preprocessor": "discriminator", "cost": "cosine", "solver": "sinkhorn", "aggregate": "mean"}
+    solver = "gw" if preset == "gwil" else "gdtw"
+    return {**common, "preprocessor": "identity", "cost": "euclidean", "solver": solver, "aggregate": "mean", "num_demos": 1}
+
+
+def make_rewarder(
+    preset: str,
+    demos: Any,
+    *,
+    encoder: nn.Module | None = None,
+    setting: str | None = None,
+    device: str = "cpu",
+    seed: int = 0,
+    **overrides: Any,
+) -> Rewarder:
+    """Build the rewarder of ``preset`` (one of ``PRESETS``) on ``demos``.
+
+    Args:
+        preset: otil, pwil, sil, gwil or gdtw (Table 1).
+        demos: a list of arrays ``(T_i, d)`` or ``(T_i, C, H, W)``, an array
+            ``(N, T, ...)``, or a demonstration set with ``.observations``.
+        encoder: a torch module for the encoder-based preprocessors (or the
+            discriminator's network); the loop can also ``rewarder.sync`` later.
+        setting: "states", "pixels" or "atari", for the Table 2 reward scale;
+            inferred from the demos' shape when None.
+        device: where embeddings, costs and solves live ("cpu", "cuda").
+        seed: seeds the random encoder / discriminator initialisation.
+        **overrides: any of ``OVERRIDES``, e.g. ``cost="euclidean"``,
+            ``solver="emd"``, ``top_k=1`` (each ablation of Figures 7-12).
+
+    Raises:
+        RewarderInputError: unknown preset, override name or value (the
+            message lists the valid ones), or demonstrations it cannot use.
+    """
+    unknown = sorted(set(overrides) - set(OVERRIDES))
+    if unknown:
+        raise RewarderInputError(f"unknown override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
+    arrays = _demo_arrays(demos)
+    pixels = arrays[0].ndim == 4
+    resolved = preset_defaults(preset, pixels=pixels, setting=setting)
+    for name, value in overrides.items():
+        if value is None and name in ("eps", "num_demos", "subsample", "max_iter", "tol"):
+            resolved[name] = None
+            continue
+        if name in _CHOICES and value not in _CHOICES[name]:
+            raise RewarderInputError(f"unknown {name} {value!r}; valid: {', '.join(_CHOICES[name])}")
+        if name in ("top_k", "num_demos", "update_every", "subsample", "max_iter"):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise RewarderInputError(f"{name} must be an integer >= 1, got {value!r}")
+        if name in ("scale", "beta", "eps", "tol"):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise RewarderInputError(f"{name} must be a positive number, got {value!r}")
+            value = float(value)
+        resolved[name] = value
+    if "top_k" in overrides and resolved["aggregate"] != "topk":
+        raise RewarderInputError(f"top_k only applies to aggregate='topk', but aggregate is {resolved['aggregate']!r}")
+    if resolved["solver"] in GROMOV_SOLVERS and resolved["aggregate"] == "concat":
+        raise RewarderInputError("aggregate='concat' mixes demos into one measure; use mean, argmax or topk with Gromov solvers")
+    n_demos = min(len(arrays), resolved["num_demos"] or len(arrays))
+    if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:
+        raise RewarderInputError(f"top_k must be between 1 and the number of demos ({n_demos}), got {resolved['top_k']}")
+    config = RewarderConfig(preset=preset, overrides=tuple(sorted(overrides)), **resolved)
+    return Rewarder(config=config, demos=arrays, encoder=encoder, device=device, seed=seed)

@@ -1,0 +1,286 @@
+"""The OT rewarder: Figure 1's pipeline as one object.
+
+    agent trajectory o^a (T steps)          demos o^{e_1} .. o^{e_N}
+              |   preprocess f_phi (one shared instance)   |
+              +--------------> cost C^n ------------------+   (all N at once)
+                           solve  mu^{*,n}                      (one batched call)
+                 pseudo-reward r^n  (Eq. 5, or Eq. 6 for GW / GDTW)
+                           squash s(r^n)
+                 aggregate over n (mean Eq. 7, argmax, top-K Eq. 12)
+                               -> r_1..r_T
+
+Reward alignment convention: ``rewarder(obs)[k]`` scores ``obs[k]``, one
+reward per observation given. The training loop passes the *next*
+observations o_1..o_T of an episode, so the reward of transition
+(o_t, a_t, o_{t+1}) scores o_{t+1}, the observation the action produced (as
+ROT does). Demonstrations keep all their observations, first and last.
+
+Magnitudes: every plan carries unit mass and each agent step 1/T of it, so
+with the linear squashing the rewards of an episode sum to
+-alpha * OT cost (Eq. (21) for a single demo). DTW-type alignments (0/1 paths,
+soft-DTW's expected alignment) are divided by T for the same scale.
+
+Padding: demos of different lengths are padded to the longest with zero
+weight, which carries no mass; the agent trajectory is never padded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from otil import ot
+from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
+from otil.rewards.costs import COSTS
+from otil.rewards.errors import RewarderInputError
+from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocessor
+from otil.rewards.squash import SQUASHES, squash
+
+SOLVERS = ("sinkhorn", "emd", "greedy", "gw", "gdtw", "soft_dtw", "dtw", "identity")
+LINEAR_SOLVERS = ("sinkhorn", "emd", "greedy", "soft_dtw", "dtw", "identity")
+GROMOV_SOLVERS = ("gw", "gdtw")
+_PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")  # alignments that are not unit-mass couplings
+
+
+@dataclass(frozen=True)
+class RewarderConfig:
+    """Every choice of Table 1, resolved. Build one with :func:`otil.rewards.make_rewarder`."""
+
+    preset: str
+    """the preset the config started from (otil, pwil, sil, gwil, gdtw)"""
+    preprocessor: str
+    """f_phi: identity, expert_standardize, agent_standardize, discriminator, target_encoder, encoder, random_encoder"""
+    cost: str
+    """ground cost: cosine (Eq. 8), euclidean, sqeuclidean"""
+    solver: str
+    """alignment: sinkhorn, emd, greedy, gw, gdtw, soft_dtw, dtw, identity"""
+    squash: str
+    """s(x): linear (alpha x) or exp (alpha exp(sigma x), sigma = beta T / sqrt(d))"""
+    aggregate: str
+    """over demos: mean (Eq. 7), argmax, topk (Eq. 12), concat (PWIL)"""
+    top_k: int
+    """K of the top-K aggregate"""
+    scale: float
+    """alpha, the reward scale (Table 2: 10 DMC states, 200 DMC pixels, 1000 Atari)"""
+    beta: float
+    """beta of the exp squashing (PWIL: 5)"""
+    eps: float | None
+    """entropic regularisation (sinkhorn; gw when set) or soft-DTW temperature; None: solver default"""
+    num_demos: int | None = None
+    """use only the first num_demos demonstrations (GWIL, GDTW-IL: 1); None: all"""
+    update_every: int = 1
+    """P: agent_standardize refresh period, and target-encoder sync period for the loop, in episodes"""
+    subsample: int | None = None
+    """concat aggregate: keep every subsample-th demo step; None: N (about one trajectory's length)"""
+    max_iter: int | None = None
+    """solver iteration cap; None: solver default"""
+    tol: float | None = None
+    """solver tolerance (sinkhorn: marginal error); None: solver default"""
+    overrides: tuple[str, ...] = field(default=())
+    """names set explicitly by the caller (for error messages and logs)"""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _demo_arrays(demos: Any) -> list[np.ndarray]:
+    """Accept a list of arrays, an array (N, T, ...), or a demo set with ``.observations``."""
+    if hasattr(demos, "observations") and not isinstance(demos, np.ndarray):
+        demos = demos.observations
+    if isinstance(demos, np.ndarray):
+        if demos.dtype == object:
+            demos = list(demos)
+        elif demos.ndim < 3:
+            raise RewarderInputError(f"demos as one array must have shape (N, T, ...), got {demos.shape}")
+        else:
+            demos = list(demos)
+    if isinstance(demos, (str, bytes)) or not isinstance(demos, Sequence):
+        raise RewarderInputError(f"demos must be a list of arrays (T_i, d) or (T_i, C, H, W), got {type(demos).__name__}")
+    if len(demos) == 0:
+        raise RewarderInputError("demos is empty: give at least one demonstration")
+    out = []
+    for i, d in enumerate(demos):
+        arr = d.detach().cpu().numpy() if isinstance(d, Tensor) else np.asarray(d)
+        _check_traj(arr, f"demo {i}")
+        out.append(arr)
+    shapes = {a.shape[1:] for a in out}
+    if len(shapes) > 1:
+        raise RewarderInputError(f"demos have mixed per-step shapes {sorted(shapes)}; all demos must share one observation shape")
+    return out
+
+
+def _check_traj(arr: np.ndarray, what: str) -> None:
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise RewarderInputError(f"{what} must be a numeric array, got dtype {arr.dtype}")
+    if arr.ndim not in (2, 4):
+        raise RewarderInputError(f"{what} must have shape (T, d) for states or (T, C, H, W) for pixels, got {arr.shape}")
+    if arr.shape[0] == 0:
+        raise RewarderInputError(f"{what} is empty (0 steps)")
+    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
+        raise RewarderInputError(f"{what} contains NaN or inf")
+
+
+class Rewarder:
+    """Turns an agent trajectory into one OT pseudo-reward per observation.
+
+    Build with :func:`otil.rewards.make_rewarder`. Call ``rewarder(obs)``
+    with ``obs`` of shape ``(T, d)`` or ``(T, C, H, W)``; get a float32 numpy
+    array ``(T,)``. ``last_info`` describes the last call: ``chosen`` (demo
+    indices aggregated), ``costs`` (per-demo OT costs), ``iterations`` and
+    ``marginal_error`` (solver diagnostics), ``converged``.
+    """
+
+    def __init__(
+        self,
+        *,
+        config: RewarderConfig,
+        demos: Any,
+        encoder: nn.Module | None = None,
+        device: str | torch.device = "cpu",
+        seed: int = 0,
+    ) -> None:
+        self.config = config
+        self.device = torch.device(device)
+        arrays = _demo_arrays(demos)
+        if config.num_demos is not None:
+            arrays = arrays[: config.num_demos]
+        self.obs_shape: tuple[int, ...] = tuple(arrays[0].shape[1:])
+        if config.aggregate == "concat":
+            arrays = [concat_demos(arrays, stride=config.subsample or len(arrays))]
+        if config.aggregate == "topk" and not 1 <= config.top_k <= len(arrays):
+            raise RewarderInputError(f"top_k must be between 1 and the number of demos ({len(arrays)}), got {config.top_k}")
+        self.demos = arrays
+        self.preprocessor: Preprocessor = make_preprocessor(
+            config.preprocessor, encoder=encoder, update_every=config.update_every, seed=seed, device=self.device
+        )
+        self.preprocessor.check_obs(self.obs_shape, "the demos")
+        self.preprocessor.fit_demos(arrays)
+        self._cache_version = -1
+        self._expert: Tensor | None = None  # (N, M, k), zero-padded
+        self._expert_mask: Tensor | None = None  # (N, M) weights, 0 on padding
+        self._expert_intra: Tensor | None = None  # (N, M, M), Gromov solvers
+        self.episodes = 0
+        self.last_info: dict[str, Any] = {}
+
+    # -- the pipeline ----------------------------------------------------
+    def _check_agent(self, agent_obs: Any) -> np.ndarray:
+        arr = agent_obs.detach().cpu().numpy() if isinstance(agent_obs, Tensor) else np.asarray(agent_obs)
+        _check_traj(arr, "agent trajectory")
+        self.preprocessor.check_obs(tuple(arr.shape[1:]), "the agent trajectory")
+        if tuple(arr.shape[1:]) != self.obs_shape and self.config.solver not in GROMOV_SOLVERS:
+            raise RewarderInputError(
+                f"agent observations have per-step shape {tuple(arr.shape[1:])} but the demos have {self.obs_shape}; "
+                f"only the Gromov solvers ({', '.join(GROMOV_SOLVERS)}) compare trajectories of different spaces"
+            )
+        return arr
+
+    def _expert_features(self) -> tuple[Tensor, Tensor]:
+        pre = self.preprocessor
+        if self._expert is None or pre.always_recompute or pre.version != self._cache_version:
+            feats = [pre.transform(d) for d in self.demos]
+            M = max(len(f) for f in feats)
+            X = torch.zeros(len(feats), M, feats[0].shape[-1], device=self.device)
+            mask = torch.zeros(len(feats), M, device=self.device)
+            for i, f in enumerate(feats):
+                X[i, : len(f)] = f
+                mask[i, : len(f)] = 1.0
+            self._expert, self._expert_mask, self._expert_intra = X, mask, None
+            self._cache_version = pre.version
+        assert self._expert_mask is not None
+        return self._expert, self._expert_mask
+
+    def _solver_kwargs(self) -> dict[str, Any]:
+        c, kw = self.config, {}
+        if c.solver == "sinkhorn":
+            kw = {"eps": 0.01 if c.eps is None else c.eps}
+        elif c.solver == "soft_dtw" and c.eps is not None:
+            kw = {"gamma": c.eps}
+        elif c.solver == "gw" and c.eps is not None:
+            kw = {"eps": c.eps}
+        elif c.solver == "gdtw" and c.eps is not None:
+            kw = {"gamma": c.eps}
+        if c.max_iter is not None and c.solver in ("sinkhorn", "gw", "gdtw"):
+            kw["max_iter"] = c.max_iter
+        if c.tol is not None and c.solver in ("sinkhorn", "gw"):
+            kw["tol"] = c.tol
+        return kw
+
+    @torch.no_grad()
+    def __call__(self, agent_obs: Any) -> np.ndarray:
+        """Pseudo-rewards ``(T,)`` for one agent trajectory (see the module doc for alignment)."""
+        obs = self._check_agent(agent_obs)
+        cfg = self.config
+        pre = self.preprocessor
+        pre.observe(obs)
+        xa = pre.transform(obs)  # (n, k)
+        XE, mask = self._expert_features()  # (N, M, k), (N, M)
+        n = xa.shape[0]
+        cost = COSTS[cfg.cost]
+        if cfg.solver in LINEAR_SOLVERS:
+            if xa.shape[-1] != XE.shape[-1]:
+                raise RewarderInputError(f"agent embeddings have dimension {xa.shape[-1]}, demos {XE.shape[-1]}")
+            C = cost(xa.unsqueeze(0), XE)  # (N, n, M): every demo in one batch
+            P, info = getattr(ot, cfg.solver)(C, None, mask, return_info=True, **self._solver_kwargs())
+            if cfg.solver in _PATH_SOLVERS:
+                P.div_(n)
+            pseudo = P.mul_(C).sum(-1).neg_()  # Eq. (5), in place: no third (N, n, M) tensor
+            del C, P
+        else:
+            Ca = cost(xa, xa)  # (n, n)
+            if self._expert_intra is None:
+                self._expert_intra = cost(XE, XE)  # (N, M, M), cached with the features
+            Ce = self._expert_intra
+            P, info = getattr(ot, cfg.solver)(Ca.unsqueeze(0), Ce, None, mask, return_info=True, **self._solver_kwargs())
+            if cfg.solver in _PATH_SOLVERS:
+                P.div_(n)
+            pseudo = -(ot.quadratic_tensor(Ca.double(), Ce.double(), P.double()) * P.double()).sum(-1).float()  # Eq. (6)
+        ot_costs = -pseudo.sum(-1)  # (N,): <C, P> (or the quadratic energy)
+        squashed = squash(pseudo, kind=cfg.squash, scale=cfg.scale, beta=cfg.beta, T=n, d=xa.shape[-1])
+        rewards, chosen = aggregate(squashed, ot_costs, kind=cfg.aggregate, top_k=cfg.top_k)
+        if not torch.isfinite(rewards).all():  # pragma: no cover - a bug, never an input
+            raise FloatingPointError(f"rewarder produced non-finite rewards (solver {cfg.solver}); please report")
+        self.episodes += 1
+        self.last_info = {
+            "chosen": chosen,
+            "costs": ot_costs.cpu().numpy(),
+            "iterations": info.iterations,
+            "marginal_error": float(info.marginal_error.max()),
+            "converged": info.converged,
+        }
+        return rewards.cpu().numpy().astype(np.float32)
+
+    # -- hooks for the training loop --------------------------------------
+    def sync(self, encoder: nn.Module) -> None:
+        """Copy the agent's encoder into an encoder-based preprocessor (Eq. 10)."""
+        self.preprocessor.sync(encoder)
+
+    def update(self, agent_obs: Any) -> dict[str, float]:
+        """Train the rewarder's own networks on an agent trajectory (SIL's discriminator)."""
+        return self.preprocessor.adversarial_update(self._check_agent(agent_obs), self.demos)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"config": self.config.to_dict(), "episodes": self.episodes, "preprocessor": self.preprocessor.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state["config"] != self.config.to_dict():
+            raise RewarderInputError("rewarder state was saved with another configuration")
+        self.episodes = int(state["episodes"])
+        self.preprocessor.load_state_dict(state["preprocessor"])
+        self._cache_version = -1
+
+
+__all__ = [
+    "AGGREGATES",
+    "COSTS",
+    "GROMOV_SOLVERS",
+    "PREPROCESSORS",
+    "Rewarder",
+    "RewarderConfig",
+    "SOLVERS",
+    "SQUASHES",
+]

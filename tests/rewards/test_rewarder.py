@@ -1,0 +1,172 @@
+"""The rewarder pipeline: paper properties, conventions, batching, presets."""
+
+import numpy as np
+import pytest
+import torch
+
+from otil import ot
+from otil.rewards import PRESETS, make_rewarder
+from otil.rewards.costs import euclidean
+from otil.rewards.preprocess import ExpertStandardize
+from tests.conftest import smooth_traj
+
+
+@pytest.fixture
+def demos():
+    return [smooth_traj(60 + 3 * i, 6, i) for i in range(5)]
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_preset_returns_finite_float32_per_step(preset, demos):
+    r = make_rewarder(preset, demos)
+    agent = smooth_traj(55, 6, 42)
+    out = r(agent)
+    assert out.shape == (55,) and out.dtype == np.float32 and np.isfinite(out).all()
+    info = r.last_info
+    assert set(info) >= {"chosen", "costs", "iterations", "marginal_error", "converged"}
+
+
+def test_corollary1_cosine_zero_cost_up_to_positive_scaling():
+    demo = smooth_traj(40, 5, 0) + 2.0
+    k = np.random.default_rng(1).uniform(0.2, 5.0, size=(40, 1)).astype(np.float32)
+    r = make_rewarder("otil", [demo], preprocessor="identity", solver="emd", top_k=1, scale=1.0)
+    assert r(k * demo).sum() == pytest.approx(0.0, abs=1e-5)
+    # ... and any other trajectory gets strictly less
+    assert r(smooth_traj(40, 5, 3) + 2.0).sum() < -1e-3
+
+
+def test_prop1_euclidean_bounds_under_standard_scaling():
+    demo = smooth_traj(30, 4, 0) * np.array([1, 5, 0.2, 3], np.float32)
+    agent = smooth_traj(30, 4, 1) * np.array([1, 5, 0.2, 3], np.float32)
+    r = make_rewarder("otil", [demo], preprocessor="expert_standardize", cost="euclidean", solver="emd", top_k=1, scale=1.0)
+    total = r(agent).sum()
+    pre = ExpertStandardize()
+    pre.fit_demos([demo])
+    C = euclidean(pre.transform(agent), pre.transform(demo)).double()
+    P = ot.emd(C)
+    assert total == pytest.approx(-(C * P).sum().item(), rel=1e-5)
+    raw = euclidean(torch.tensor(agent), torch.tensor(demo)).double()
+    moved = (raw * P).sum().item()
+    s_min, s_max = pre.std.min().item(), pre.std.max().item()
+    assert -moved / s_min <= total + 1e-6 and total <= -moved / s_max + 1e-6
+
+
+def figure3_demos(T=20):
+    t = np.linspace(0, 1, T)[:, None]
+    return [np.hstack([t * np.cos(a), t * np.sin(a)]).astype(np.float32) for a in np.deg2rad([0, 90, 180, 270])]
+
+
+def test_prop3_mean_aggregation_maximiser_is_a_barycenter_not_a_demo():
+    demos = figure3_demos()
+    r = make_rewarder("otil", demos, preprocessor="identity", cost="sqeuclidean", solver="emd", aggregate="mean", scale=1.0)
+    # Maximise the summed reward by the free-support barycenter fixed point
+    # x_i = mean_n T sum_j P^n_ij y^n_j (exact for the squared euclidean cost).
+    x = smooth_traj(20, 2, 7) * 0.1
+    for _ in range(20):
+        C = torch.stack([ot.emd(torch.cdist(torch.tensor(x), torch.tensor(d)).double() ** 2) for d in demos])
+        x = np.mean([20 * C[n].numpy() @ demos[n] for n in range(4)], axis=0).astype(np.float32)
+    best = r(x).sum()
+    for d in demos:
+        assert best > r(d).sum() + 0.1  # no demo maximises the mean-aggregated reward
+    # Figure 3: the barycenter does not look like any demo; it collapses towards the origin
+    assert np.linalg.norm(x, axis=1).max() < 0.6 * np.linalg.norm(demos[0], axis=1).max()
+    # the barycenter's reward is a local maximum: perturbations only lose
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        assert r(x + 0.05 * rng.normal(size=x.shape).astype(np.float32)).sum() < best
+
+
+def test_argmax_maximiser_is_the_demo():
+    demos = figure3_demos()
+    r = make_rewarder("otil", demos, preprocessor="identity", cost="sqeuclidean", solver="emd", aggregate="argmax", scale=1.0)
+    assert r(demos[2]).sum() == pytest.approx(0.0, abs=1e-6)
+    assert r.last_info["chosen"] == [2]
+
+
+@pytest.mark.parametrize("preset", ["otil", "pwil", "gwil", "gdtw"])
+def test_expert_against_itself_gets_the_most_reward(preset, demos):
+    r = make_rewarder(preset, demos[:1], **({"top_k": 1} if preset == "otil" else {}))
+    own = r(demos[0]).sum()
+    rng = np.random.default_rng(0)
+    for noise in (0.05, 0.2):
+        assert own > r(demos[0] + noise * rng.normal(size=demos[0].shape).astype(np.float32)).sum()
+    assert own > r(smooth_traj(60, 6, 77)).sum()
+
+
+def test_top1_picks_the_matching_demo(demos):
+    r = make_rewarder("otil", demos, top_k=1)
+    for k in range(5):
+        r(demos[k] + 0.01 * np.random.default_rng(k).normal(size=demos[k].shape).astype(np.float32))
+        assert r.last_info["chosen"] == [k]
+
+
+def test_reward_k_scores_observation_k(demos):
+    agent = demos[0].copy()
+    agent[17] += 4.0  # one far-off observation
+    for preset in ("otil", "pwil"):
+        out = make_rewarder(preset, demos[:1], **({"top_k": 1} if preset == "otil" else {}))(agent)
+        assert out.argmin() == 17
+
+
+def test_batched_solve_equals_one_rewarder_per_demo(demos):
+    agent = smooth_traj(50, 6, 9)
+    kw = dict(preprocessor="expert_standardize", aggregate="mean", tol=1e-6)
+    both = make_rewarder("otil", demos, **kw)
+    together = both(agent)
+    # per-demo rewarders, with the same (all-demo) statistics
+    singles = []
+    for d in demos:
+        r = make_rewarder("otil", [d], **kw)
+        r.preprocessor.mean, r.preprocessor.std = both.preprocessor.mean, both.preprocessor.std
+        singles.append(r(agent))
+    np.testing.assert_allclose(together, np.mean(singles, 0), atol=2e-5)
+    np.testing.assert_allclose(both.last_info["costs"], [-s.sum() / 10 for s in singles], rtol=1e-3)
+
+
+def test_demos_of_different_lengths_are_padded_without_mass(demos):
+    agent = smooth_traj(40, 6, 9)
+    r = make_rewarder("otil", demos, preprocessor="identity", solver="emd", aggregate="mean")
+    out = r(agent)
+    ref = np.mean([make_rewarder("otil", [d], preprocessor="identity", solver="emd", top_k=1)(agent) for d in demos], 0)
+    np.testing.assert_allclose(out, ref, atol=1e-5)
+
+
+def test_sinkhorn_diagnostics_reported(demos):
+    r = make_rewarder("otil", demos)
+    r(smooth_traj(61, 6, 3))
+    assert r.last_info["converged"] and r.last_info["marginal_error"] < 1e-3 and r.last_info["iterations"] > 1
+
+
+@pytest.mark.parametrize("solver", ["emd", "greedy", "soft_dtw", "dtw", "identity", "gw", "gdtw"])
+def test_solver_overrides_run_and_rank_sensibly(solver, demos):
+    r = make_rewarder("otil", demos[:2], solver=solver, top_k=1, preprocessor="identity")
+    close = r(demos[0] + 0.01).sum()
+    # (a reversed, negated copy would be isometric, which Gromov solvers rightly ignore)
+    far = r(np.random.default_rng(0).normal(size=demos[0].shape).astype(np.float32)).sum()
+    assert np.isfinite(close) and close > far
+
+
+def test_gromov_solvers_accept_demos_of_another_dimension(demos):
+    agent3d = smooth_traj(50, 3, 1)
+    for preset in ("gwil", "gdtw"):
+        out = make_rewarder(preset, demos)(agent3d)
+        assert out.shape == (50,) and np.isfinite(out).all()
+
+
+def test_pwil_exp_squashing_and_concat(demos):
+    r = make_rewarder("pwil", demos)
+    assert len(r.demos) == 1 and len(r.demos[0]) == sum(len(d[::5]) for d in demos)
+    out = r(demos[0])
+    assert (out > 0).all() and (out <= 5.0 + 1e-5).all()  # alpha exp(-sigma cost) in (0, alpha]
+
+
+def test_state_dict_round_trip(demos):
+    # P = 2: the statistics of episode 0 are reused in episode 1, so state matters
+    r = make_rewarder("otil", demos, update_every=2)
+    r(demos[1])
+    r2 = make_rewarder("otil", demos, update_every=2)
+    r2.load_state_dict(r.state_dict())
+    fresh = make_rewarder("otil", demos, update_every=2)(demos[2])
+    resumed, original = r2(demos[2]), r(demos[2])
+    np.testing.assert_allclose(resumed, original, atol=1e-6)
+    assert np.abs(resumed - fresh).max() > 1e-4
