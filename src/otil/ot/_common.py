@@ -48,7 +48,9 @@ def check_cost(C: Tensor, name: str = "C") -> Tensor:
         raise OTInputError(f"{name} has an empty side: shape {tuple(C.shape)}")
     if not C.is_floating_point():
         C = C.to(torch.get_default_dtype())
-    if not torch.isfinite(C).all():
+    # one batch element at a time: the check never allocates a full-size mask
+    flat = C.reshape(-1, *C.shape[-2:])
+    if not all(bool(torch.isfinite(flat[k]).all()) for k in range(flat.shape[0])):
         raise OTInputError(f"{name} contains NaN or inf")
     return C
 
@@ -96,7 +98,17 @@ def flatten_batch(C: Tensor, a: Tensor, b: Tensor) -> tuple[Tensor, Tensor, Tens
 
 def marginal_error(P: Tensor, a: Tensor, b: Tensor) -> Tensor:
     """``|P 1 - a|_1 + |P^T 1 - b|_1`` per batch element."""
-    return (P.sum(-1) - a).abs().sum(-1) + (P.sum(-2) - b).abs().sum(-1)
+    # sums in P's dtype: an up-cast would copy the whole plan
+    return (P.sum(-1).to(a.dtype) - a).abs().sum(-1) + (P.sum(-2).to(b.dtype) - b).abs().sum(-1)
+
+
+def plan_value(C: Tensor, P: Tensor) -> Tensor:
+    """<C, P> per batch element, without a full-size temporary."""
+    B = C.shape[:-2]
+    n, m = C.shape[-2:]
+    Cf = C.reshape(-1, 1, n * m)
+    Pf = P.reshape(-1, n * m, 1).to(C.dtype)
+    return torch.bmm(Cf, Pf).reshape(B)
 
 
 def lengths_from_weights(w: Tensor, name: str) -> Tensor:

@@ -19,7 +19,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error
+from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error, plan_value
 
 
 def _is_uniform_square(a: np.ndarray, b: np.ndarray) -> bool:
@@ -70,11 +70,11 @@ def emd(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_i
     P = Pb.to(device=C.device).reshape(C.shape)
     if not return_info:
         return P
-    err = marginal_error(Pb.double(), torch.from_numpy(an), torch.from_numpy(bn))
+    err = marginal_error(Pb, torch.from_numpy(an), torch.from_numpy(bn))
     info = SolverInfo(
         iterations=1,
         marginal_error=err.to(C.dtype).reshape(batch),
         converged=True,
-        value=(C * P).sum((-2, -1)),
+        value=plan_value(C, P),
     )
     return P, info

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error
+from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error, plan_value
 
 
 def greedy_plan_numpy(C: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -81,6 +81,6 @@ def greedy(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, retur
     P = Pn.to(device=C.device).reshape(C.shape)
     if not return_info:
         return P
-    err = marginal_error(Pn.double(), torch.from_numpy(an), torch.from_numpy(bn))
-    info = SolverInfo(iterations=Cb.shape[-2], marginal_error=err.to(C.dtype).reshape(batch), converged=True, value=(C * P).sum((-2, -1)))
+    err = marginal_error(Pn, torch.from_numpy(an), torch.from_numpy(bn))
+    info = SolverInfo(iterations=Cb.shape[-2], marginal_error=err.to(C.dtype).reshape(batch), converged=True, value=plan_value(C, P))
     return P, info

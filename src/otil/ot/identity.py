@@ -20,7 +20,7 @@ from typing import Literal, overload
 import torch
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, lengths_from_weights
+from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, lengths_from_weights, plan_value
 
 
 @overload
@@ -47,4 +47,4 @@ def identity(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, ret
     if not return_info:
         return P
     zero = torch.zeros(batch, dtype=C.dtype, device=C.device)
-    return P, SolverInfo(iterations=0, marginal_error=zero, converged=True, value=(C * P).sum((-2, -1)))
+    return P, SolverInfo(iterations=0, marginal_error=zero, converged=True, value=plan_value(C, P))

@@ -40,6 +40,7 @@ import torch
 from torch import Tensor
 
 from otil.ot._common import (
+    plan_value,
     OTInputError,
     SolverInfo,
     check_cost,
@@ -88,7 +89,12 @@ def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float) -> Tensor:
 def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, row_pad: Tensor, col_pad: Tensor) -> Tensor:
     """The plan for potentials alpha, beta, with padded rows and columns exactly 0."""
     P = _kernel(alpha, beta, C, eps)
-    return P.masked_fill_(row_pad.unsqueeze(-1) | col_pad.unsqueeze(-2), 0.0)
+    # broadcast in-place products: no full-size boolean mask
+    if row_pad.any():
+        P.mul_((~row_pad).unsqueeze(-1).to(P.dtype))
+    if col_pad.any():
+        P.mul_((~col_pad).unsqueeze(-2).to(P.dtype))
+    return P
 
 
 def _log_step(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, la: Tensor, lb: Tensor) -> tuple[Tensor, Tensor]:
@@ -239,6 +245,6 @@ def sinkhorn(
         iterations=it,
         marginal_error=err.reshape(batch),
         converged=bool((err < tol).all()),
-        value=(C * P).sum((-2, -1)),
+        value=plan_value(C, P),
     )
     return P, info

@@ -312,7 +312,7 @@ class Discriminator(Preprocessor):
         (-ot_cost).backward()
         self.opt.step()
         self.version += 1
-        return {"discriminator_ot_cost": float(ot_cost)}
+        return {"discriminator_ot_cost": float(ot_cost.detach())}
 
     def state_dict(self) -> dict[str, Any]:
         assert self.net is not None and self.opt is not None

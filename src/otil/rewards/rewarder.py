@@ -150,16 +150,17 @@ class Rewarder:
         if config.num_demos is not None:
             arrays = arrays[: config.num_demos]
         self.obs_shape: tuple[int, ...] = tuple(arrays[0].shape[1:])
-        if config.aggregate == "concat":
-            arrays = [concat_demos(arrays, stride=config.subsample or len(arrays))]
         if config.aggregate == "topk" and not 1 <= config.top_k <= len(arrays):
             raise RewarderInputError(f"top_k must be between 1 and the number of demos ({len(arrays)}), got {config.top_k}")
-        self.demos = arrays
         self.preprocessor: Preprocessor = make_preprocessor(
             config.preprocessor, encoder=encoder, update_every=config.update_every, seed=seed, device=self.device
         )
         self.preprocessor.check_obs(self.obs_shape, "the demos")
+        # Statistics (Eq. 2) come from every step of every demo, before PWIL's subsampling.
         self.preprocessor.fit_demos(arrays)
+        if config.aggregate == "concat":
+            arrays = [concat_demos(arrays, stride=config.subsample or len(arrays))]
+        self.demos = arrays
         self._cache_version = -1
         self._expert: Tensor | None = None  # (N, M, k), zero-padded
         self._expert_mask: Tensor | None = None  # (N, M) weights, 0 on padding

@@ -1,0 +1,24 @@
+import subprocess
+import sys
+
+from otil.cli import main
+
+
+def test_rewards_demo_ranks_the_expert_like_agent_first(capsys):
+    assert main(["rewards-demo", "--T", "60"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line for line in out.splitlines() if line.split() and line.split()[0] in ("otil", "pwil", "sil")}
+    assert set(rows) == {"otil", "pwil", "sil"}
+    for line in rows.values():
+        sums = [float(tok) for tok in line.split()[1:] if tok.replace(".", "").replace("-", "").isdigit()]
+        assert sums[0] == max(sums)
+
+
+def test_presets_table(capsys):
+    assert main(["presets", "--pixels"]) == 0
+    assert "target_encoder" in capsys.readouterr().out
+
+
+def test_console_script_help():
+    out = subprocess.run([sys.executable, "-m", "otil.cli", "--help"], capture_output=True, text=True, check=True).stdout
+    assert "rewards-demo" in out and "presets" in out
