@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -94,6 +95,21 @@ def flatten_batch(C: Tensor, a: Tensor, b: Tensor) -> tuple[Tensor, Tensor, Tens
     batch = C.shape[:-2]
     n, m = C.shape[-2:]
     return C.reshape(-1, n, m), a.reshape(-1, n), b.reshape(-1, m), batch
+
+
+def prepare(C: Tensor, a: Tensor | None, b: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor, torch.Size]:
+    """Validate ``C``, ``a``, ``b``; return (C, C as (B, n, m), a (B, n), b (B, m), batch shape)."""
+    C = check_cost(C)
+    a = check_weights(a, C, -2, "a")
+    b = check_weights(b, C, -1, "b")
+    return (C, *flatten_batch(C, a, b))
+
+
+def numpy_weights(a: Tensor, b: Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """float64 NumPy weights renormalised to exactly balanced masses (for exact solvers)."""
+    an = a.detach().cpu().double().numpy()
+    bn = b.detach().cpu().double().numpy()
+    return an / an.sum(-1, keepdims=True), bn / bn.sum(-1, keepdims=True)
 
 
 def marginal_error(P: Tensor, a: Tensor, b: Tensor) -> Tensor:

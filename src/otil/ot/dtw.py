@@ -31,14 +31,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import (
-    OTInputError,
-    SolverInfo,
-    check_cost,
-    check_weights,
-    flatten_batch,
-    lengths_from_weights,
-)
+from otil.ot._common import OTInputError, SolverInfo, check_cost, check_weights, lengths_from_weights, prepare
 
 
 def _diagonals(n: int, m: int):
@@ -115,10 +108,7 @@ def _by_length(a: Tensor, b: Tensor) -> dict[tuple[int, int], list[int]]:
 
 
 def _solve(C: Tensor, a: Tensor | None, b: Tensor | None, gamma: float | None) -> tuple[Tensor, SolverInfo]:
-    C = check_cost(C)
-    a = check_weights(a, C, -2, "a")
-    b = check_weights(b, C, -1, "b")
-    Cb, ab, bb, batch = flatten_batch(C, a, b)
+    C, Cb, ab, bb, batch = prepare(C, a, b)
     Cn = Cb.detach().cpu().double().numpy()
     A = np.zeros_like(Cn)
     value = np.zeros(Cn.shape[0])
@@ -182,6 +172,26 @@ def _check_square(C: Tensor, name: str) -> Tensor:
     return C
 
 
+def gromov_inputs(
+    C1: Tensor, C2: Tensor, a: Tensor | None, b: Tensor | None
+) -> tuple[Tensor, Tensor, Tensor, Tensor, torch.Size, torch.dtype]:
+    """Validate intra-costs and weights of a Gromov problem; broadcast batch dims, float64.
+
+    Returns (C1, C2, a, b, batch shape, the caller's dtype for the output).
+    """
+    C1 = _check_square(C1, "C1")
+    C2 = _check_square(C2, "C2")
+    out_dtype = C1.dtype
+    batch = torch.broadcast_shapes(C1.shape[:-2], C2.shape[:-2])
+    n, m = C1.shape[-1], C2.shape[-1]
+    C1 = torch.broadcast_to(C1, batch + (n, n)).double()
+    C2 = torch.broadcast_to(C2, batch + (m, m)).double()
+    probe = torch.zeros(batch + (n, m), dtype=torch.float64, device=C1.device)
+    a = check_weights(a, probe, -2, "a")
+    b = check_weights(b, probe, -1, "b")
+    return C1, C2, a, b, batch, out_dtype
+
+
 @overload
 def gdtw(C1: Tensor, C2: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, gamma: float | None = ..., max_iter: int = ..., return_info: Literal[False] = ...) -> Tensor: ...
 @overload
@@ -212,16 +222,8 @@ def gdtw(
         The alignment ``(..., n, m)``; ``info.value`` is the GDTW energy
         sum_ij L(A)_ij A_ij of the returned path.
     """
-    C1 = _check_square(C1, "C1")
-    C2 = _check_square(C2, "C2")
-    out_dtype = C1.dtype
-    batch = torch.broadcast_shapes(C1.shape[:-2], C2.shape[:-2])
+    C1, C2, a, b, batch, out_dtype = gromov_inputs(C1, C2, a, b)
     n, m = C1.shape[-1], C2.shape[-1]
-    C1 = torch.broadcast_to(C1, batch + (n, n)).double()
-    C2 = torch.broadcast_to(C2, batch + (m, m)).double()
-    probe = torch.zeros(batch + (n, m), dtype=torch.float64, device=C1.device)
-    a = check_weights(a, probe, -2, "a")
-    b = check_weights(b, probe, -1, "b")
     # Padding rows/columns of the intra costs must not pull the path: zero them.
     C1 = C1 * (a > 0).unsqueeze(-1) * (a > 0).unsqueeze(-2)
     C2 = C2 * (b > 0).unsqueeze(-1) * (b > 0).unsqueeze(-2)

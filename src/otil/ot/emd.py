@@ -19,7 +19,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error, plan_value
+from otil.ot._common import SolverInfo, marginal_error, numpy_weights, plan_value, prepare
 
 
 def _is_uniform_square(a: np.ndarray, b: np.ndarray) -> bool:
@@ -54,15 +54,8 @@ def emd(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_i
     Solved in float64, one batch element at a time; returned in ``C``'s dtype
     and device.
     """
-    C = check_cost(C)
-    a = check_weights(a, C, -2, "a")
-    b = check_weights(b, C, -1, "b")
-    Cb, ab, bb, batch = flatten_batch(C, a, b)
-    an = ab.detach().cpu().double().numpy()
-    bn = bb.detach().cpu().double().numpy()
-    # Renormalise in float64 so the simplex sees exactly balanced masses.
-    an = an / an.sum(-1, keepdims=True)
-    bn = bn / bn.sum(-1, keepdims=True)
+    C, Cb, ab, bb, batch = prepare(C, a, b)
+    an, bn = numpy_weights(ab, bb)
     # One batch element at a time in float64: memory stays at C plus the plan.
     Pb = torch.zeros(Cb.shape, dtype=C.dtype)
     for i in range(Cb.shape[0]):

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, marginal_error, plan_value
+from otil.ot._common import SolverInfo, marginal_error, numpy_weights, plan_value, prepare
 
 
 def greedy_plan_numpy(C: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -70,13 +70,8 @@ def greedy(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, retur
     Rows are visited in index order (time order of the agent trajectory).
     Masses are tracked in float64; the plan has ``C``'s dtype and device.
     """
-    C = check_cost(C)
-    a = check_weights(a, C, -2, "a")
-    b = check_weights(b, C, -1, "b")
-    Cb, ab, bb, batch = flatten_batch(C, a, b)
-    an = ab.detach().cpu().double().numpy()
-    bn = bb.detach().cpu().double().numpy()
-    an, bn = an / an.sum(-1, keepdims=True), bn / bn.sum(-1, keepdims=True)
+    C, Cb, ab, bb, batch = prepare(C, a, b)
+    an, bn = numpy_weights(ab, bb)
     Pn = torch.from_numpy(greedy_plan_numpy(Cb.detach().cpu().numpy(), an, bn))
     P = Pn.to(device=C.device).reshape(C.shape)
     if not return_info:

@@ -27,8 +27,8 @@ from typing import Literal, overload
 import torch
 from torch import Tensor
 
-from otil.ot._common import OTInputError, SolverInfo, check_weights, marginal_error
-from otil.ot.dtw import _check_square, quadratic_tensor
+from otil.ot._common import OTInputError, SolverInfo, marginal_error
+from otil.ot.dtw import gromov_inputs, quadratic_tensor
 from otil.ot.emd import emd
 from otil.ot.sinkhorn import sinkhorn
 
@@ -73,21 +73,13 @@ def gw(
     """Gromov-Wasserstein coupling between intra-costs C1 ``(..., n, n)`` and C2 ``(..., m, m)``.
 
     Batch dims broadcast; weights as in :func:`otil.ot.sinkhorn`. Solved in
-    float64, returned in C1's dtype. ``tol`` is relative on the energy
-    (conditional gradient) or absolute on the plan change (entropic).
+    float64, returned in C1's dtype. ``tol`` bounds the relative or absolute
+    energy change (conditional gradient, as POT's tol_rel / tol_abs) or the
+    L1 change of the plan (entropic).
     """
-    C1 = _check_square(C1, "C1")
-    C2 = _check_square(C2, "C2")
     if eps is not None and not (isinstance(eps, (int, float)) and eps > 0):
         raise OTInputError(f"eps must be None (exact) or a positive number, got {eps!r}")
-    out_dtype = C1.dtype
-    batch = torch.broadcast_shapes(C1.shape[:-2], C2.shape[:-2])
-    n, m = C1.shape[-1], C2.shape[-1]
-    C1 = torch.broadcast_to(C1, batch + (n, n)).double()
-    C2 = torch.broadcast_to(C2, batch + (m, m)).double()
-    probe = torch.zeros(batch + (n, m), dtype=torch.float64, device=C1.device)
-    a = check_weights(a, probe, -2, "a")
-    b = check_weights(b, probe, -1, "b")
+    C1, C2, a, b, batch, out_dtype = gromov_inputs(C1, C2, a, b)
     G = a.unsqueeze(-1) * b.unsqueeze(-2)
     L = quadratic_tensor(C1, C2, G)
     energy = (L * G).sum((-2, -1))

@@ -20,7 +20,7 @@ from typing import Literal, overload
 import torch
 from torch import Tensor
 
-from otil.ot._common import SolverInfo, check_cost, check_weights, flatten_batch, lengths_from_weights, plan_value
+from otil.ot._common import SolverInfo, lengths_from_weights, plan_value, prepare
 
 
 @overload
@@ -32,10 +32,7 @@ def identity(C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, retur
 @torch.no_grad()
 def identity(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_info: bool = False) -> Tensor | tuple[Tensor, SolverInfo]:
     """Time-index alignment matrix for a batch of costs ``(..., n, m)``."""
-    C = check_cost(C)
-    a = check_weights(a, C, -2, "a")
-    b = check_weights(b, C, -1, "b")
-    Cb, ab, bb, batch = flatten_batch(C, a, b)
+    C, Cb, ab, bb, batch = prepare(C, a, b)
     ns = lengths_from_weights(ab, "a").tolist()
     ms = lengths_from_weights(bb, "b").tolist()
     P = torch.zeros_like(Cb)

@@ -39,15 +39,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import (
-    plan_value,
-    OTInputError,
-    SolverInfo,
-    check_cost,
-    check_weights,
-    flatten_batch,
-    marginal_error,
-)
+from otil.ot._common import OTInputError, SolverInfo, marginal_error, plan_value, prepare
 
 # Kernel entries are floored at exp(-60) (padding is masked to exact 0): keeps
 # float32 away from denormals; the mass this adds is below n*m*exp(-40) ~ 2e-11
@@ -154,7 +146,6 @@ def sinkhorn(
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).
     """
-    C = check_cost(C)
     if not (isinstance(eps, (int, float)) and eps > 0 and math.isfinite(eps)):
         raise OTInputError(f"eps must be a positive number, got {eps!r}")
     if max_iter < 1 or check_every < 1:
@@ -163,9 +154,7 @@ def sinkhorn(
         raise OTInputError(f"omega must be a number in [1, 2), got {omega!r}")
     if method not in ("stabilized", "log"):
         raise OTInputError(f"method must be 'stabilized' or 'log', got {method!r}")
-    a = check_weights(a, C, -2, "a")
-    b = check_weights(b, C, -1, "b")
-    Cb, ab, bb, batch = flatten_batch(C, a, b)
+    C, Cb, ab, bb, batch = prepare(C, a, b)
     eps = float(eps)  # the potentials alpha, beta below are in units of eps
     la, lb = _safe_log(ab), _safe_log(bb)
     row_pad, col_pad = ab <= 0, bb <= 0
