@@ -156,12 +156,14 @@ def _solve(
             if K is None:
                 K, drift, Kv = _kernel(alpha, beta, C, eps), 0.0, None
             Kx = K.numpy() if cpu else K
-            ux, vx, Ktu = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, Kv, w, steps, mv, mvT)
-            # Marginals of diag(u) K diag(v): columns from the last products for
-            # free; rows cost one product, which is also K' 1 for the absorbed
-            # K' = diag(u) K diag(v) that the next block starts from.
-            rows = ux * mv(Kx, vx)
-            cols = vx * Ktu
+            # Overflow inside a diverging block is detected below and rolled back.
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                ux, vx, Ktu = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, Kv, w, steps, mv, mvT)
+                # Marginals of diag(u) K diag(v): columns from the last products for
+                # free; rows cost one product, which is also K' 1 for the absorbed
+                # K' = diag(u) K diag(v) that the next block starts from.
+                rows = ux * mv(Kx, vx)
+                cols = vx * Ktu
             u, v = as_t(ux), as_t(vx)
             rows_t = as_t(rows)
             err = ((rows_t - a) * keep_r).abs().sum(-1) + ((as_t(cols) - b) * keep_c).abs().sum(-1)
