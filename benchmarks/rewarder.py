@@ -105,7 +105,7 @@ r = make_rewarder("otil", demos, solver=solver, aggregate="mean")
 def status(key):
     with open("/proc/self/status") as f:
         return next(int(l.split()[1]) * 1024 for l in f if l.startswith(key))
-r(agent)  # warm-up: thread pools and BLAS buffers are allocated once per process
+r(agent[:64])  # warm-up (short): thread pools and BLAS buffers are allocated once per process
 import ctypes
 ctypes.CDLL("libc.so.6").malloc_trim(0)  # hand freed memory back, so the peak below is this call's
 with open("/proc/self/clear_refs", "w") as f:

@@ -81,8 +81,9 @@ def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float) -> Tensor:
 
 def _log_step(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, la: Tensor, lb: Tensor) -> tuple[Tensor, Tensor]:
     """One log-domain Sinkhorn iteration (always finite), one batch element at a time for memory."""
-    alpha = torch.stack([la[k] - torch.logsumexp(beta[k] - C[k] / eps, dim=-1) for k in range(C.shape[0])])
-    beta = torch.stack([lb[k] - torch.logsumexp(alpha[k].unsqueeze(-1) - C[k] / eps, dim=-2) for k in range(C.shape[0])])
+    r = range(C.shape[0])
+    alpha = torch.stack([la[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1) for k in r])
+    beta = torch.stack([lb[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2) for k in r])
     return alpha, beta
 
 
@@ -107,12 +108,12 @@ def _scaling_block(xp, K, a, b, keep_r, keep_c, Kv, w: float, steps: int, mv, mv
         if step or Kv is None:
             Kv = mv(K, v)
         un = a / Kv
-        u = un if w == 1.0 else un**w * u ** (1.0 - w)
+        u = un if w == 1.0 else un * (u / un) ** (1.0 - w)  # = un^w u^(1-w), one power
         if keep_r is not None:
             u = xp.where(keep_r, u, 1.0)
         Ktu = mvT(K, u)
         vn = b / Ktu
-        v = vn if w == 1.0 else vn**w * v ** (1.0 - w)
+        v = vn if w == 1.0 else vn * (v / vn) ** (1.0 - w)
         if keep_c is not None:
             v = xp.where(keep_c, v, 1.0)
     return u, v, Ktu
