@@ -1,8 +1,9 @@
 """The ``otil`` command line. Subcommands are thin: parse, call a library function.
 
-Today: ``otil rewards-demo`` (the OT rewarders on a built-in toy task) and
-``otil presets`` (Table 1 as the rewarders resolve it). Training, experts,
-demonstrations, sweeps and reports arrive with the training loop.
+Today: ``otil rewards-demo`` (the OT rewarders on a built-in toy task),
+``otil presets`` (Table 1 as the rewarders resolve it) and ``otil rl`` (SAC on
+the true reward). Imitation, experts, demonstrations, sweeps and reports come
+with the next issues.
 """
 
 from __future__ import annotations
@@ -64,6 +65,17 @@ def _presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rl(args: argparse.Namespace) -> int:
+    from otil.train.run import rl
+
+    summary = rl(env_id=args.env, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
+                 seed_frames=args.seed_frames, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                 device=args.device, progress=not args.no_progress)
+    print(f"{args.env}: final evaluation return {summary['final_eval_return']:.1f} after {summary['frames']} frames "
+          f"({summary['fps']:.0f} frames/s); run directory {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="otil",
@@ -78,6 +90,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--preset", action="append", help="only this preset (repeatable); default: all")
     demo.add_argument("--T", type=int, default=100, help="steps per trajectory (default 100)")
     demo.set_defaults(func=_rewards_demo)
+    rl = sub.add_parser("rl", help="train an agent on the environment's true reward (how experts are made)",
+                        description="Reinforcement learning on the true reward with SAC (DMC from states). Logs "
+                        "eval.csv / train.csv, config.json and agent.pt under --out.")
+    rl.add_argument("--env", required=True, help="environment id, e.g. dmc:cartpole_swingup")
+    rl.add_argument("--frames", type=int, default=100_000, help="environment frames (steps x action repeat); default 100000")
+    rl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    rl.add_argument("--out", required=True, help="run directory")
+    rl.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper: 1024; 256 is the CPU preset)")
+    rl.add_argument("--seed-frames", type=int, default=None, help="random-action frames before learning (paper: 12000)")
+    rl.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
+    rl.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
+    rl.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    rl.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rl.set_defaults(func=_rl)
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)

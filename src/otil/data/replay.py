@@ -1,0 +1,96 @@
+"""Replay buffer with episode-level insertion (Algorithm 1) and n-step sampling.
+
+Algorithm 1 relabels a whole episode with the rewarder before it enters
+replay, so episodes are added at once with ``add_episode``. Transitions are
+stored flat in preallocated ring arrays. ``sample`` returns n-step targets
+that stop at episode ends:
+
+    R = sum_{k<h} gamma^k r_{t+k},  discount = gamma^h (1 - terminated),
+    next_obs = o_{t+h},  h = min(n, steps left in the episode).
+
+Memory per transition: 2 x obs + action + 3 floats (observations are kept as
+o_t and o_{t+1}). The pixel buffer that stores each frame once arrives with
+DrQ-v2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+
+@dataclass(frozen=True)
+class Batch:
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    discount: torch.Tensor
+    next_obs: torch.Tensor
+
+
+class ReplayBuffer:
+    """Ring buffer of transitions; see the module doc."""
+
+    def __init__(self, *, capacity: int, obs_shape: tuple[int, ...], action_shape: tuple[int, ...],
+                 obs_dtype: Any = np.float32, action_dtype: Any = np.float32, nstep: int = 1, gamma: float = 0.99) -> None:
+        if capacity < 1 or nstep < 1:
+            raise ValueError("capacity and nstep must be >= 1")
+        self.capacity, self.nstep, self.gamma = capacity, nstep, gamma
+        self.obs = np.zeros((capacity, *obs_shape), obs_dtype)
+        self.next_obs = np.zeros((capacity, *obs_shape), obs_dtype)
+        self.action = np.zeros((capacity, *action_shape), action_dtype)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.steps_left = np.zeros(capacity, np.int64)  # transitions until the episode's end, this one included
+        self.size = 0
+        self.pos = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add_episode(self, *, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, terminated: bool) -> None:
+        """Add one episode of T transitions (o_t, a_t, r_t, o_{t+1}); ``terminated``: ended by the task, not a time limit."""
+        T = len(action)
+        if not (len(obs) == len(next_obs) == len(reward) == T) or T == 0:
+            raise ValueError(f"episode arrays must share one non-zero length, got obs {len(obs)}, action {T}, "
+                             f"reward {len(reward)}, next_obs {len(next_obs)}")
+        if not np.isfinite(np.asarray(reward, np.float64)).all():
+            raise ValueError("episode rewards contain NaN or inf")
+        idx = (self.pos + np.arange(T)) % self.capacity
+        self.obs[idx], self.next_obs[idx], self.action[idx], self.reward[idx] = obs, next_obs, action, reward
+        self.terminated[idx] = 0.0
+        self.terminated[idx[-1]] = float(terminated)
+        self.steps_left[idx] = T - np.arange(T)
+        self.pos = (self.pos + T) % self.capacity
+        self.size = min(self.size + T, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
+        # The window t..t+h-1 was inserted after t, and the ring overwrites in
+        # insertion order, so while t is stored its whole window is too.
+        idx = rng.integers(0, self.size, size=batch_size)
+        h = np.minimum(self.nstep, self.steps_left[idx])
+        ret = np.zeros(batch_size, np.float32)
+        disc = np.ones(batch_size, np.float32)
+        for k in range(self.nstep):
+            live = k < h
+            j = (idx + k) % self.capacity
+            ret += np.where(live, disc * self.reward[j], 0.0).astype(np.float32)
+            disc = np.where(live, disc * self.gamma, disc).astype(np.float32)
+        last = (idx + h - 1) % self.capacity
+        disc = disc * (1.0 - self.terminated[last])
+        t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
+        return Batch(obs=t(self.obs[idx]), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(self.next_obs[last]))
+
+    def state_dict(self) -> dict[str, Any]:
+        n = self.size
+        arrays = {k: getattr(self, k)[:n].copy() for k in ("obs", "next_obs", "action", "reward", "terminated", "steps_left")}
+        return {**arrays, "pos": self.pos, "size": n}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        n = int(state["size"])
+        for k in ("obs", "next_obs", "action", "reward", "terminated", "steps_left"):
+            getattr(self, k)[:n] = state[k]
+        self.size, self.pos = n, int(state["pos"])

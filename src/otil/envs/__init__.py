@@ -1,0 +1,52 @@
+"""Environments behind one constructor, with the gymnasium API.
+
+    env = otil.envs.make("dmc:cartpole_swingup", obs="states", seed=0)
+    env = otil.envs.make("dmc:walker_walk", obs="pixels")     # (9, 84, 84) uint8
+    env = otil.envs.make("atari:Pong")                         # (4, 84, 84) uint8
+    env = otil.envs.make("gym:Pendulum-v1")
+
+Every environment has ``env.action_repeat`` (frames per agent step: 2 for DMC,
+4 for Atari, 1 for gym), so a training loop counts frames = steps x
+action_repeat. ``info`` carries what a demonstration records: for DMC
+``info["state"]`` always and ``info["pixels"]`` (the current 3 x 84 x 84
+frame) when pixels are observed or ``record_pixels=True``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from otil.envs.errors import EnvError
+
+PREFIXES = ("dmc", "atari", "gym")
+OBS_KINDS = ("states", "pixels")
+
+
+def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.Env:
+    """Build ``env_id`` (``dmc:<domain>_<task>``, ``atari:<Game>``, ``gym:<id>``).
+
+    ``obs`` is "states" or "pixels"; None takes the natural one (pixels for Atari, states otherwise).
+    """
+    if not isinstance(env_id, str) or ":" not in env_id:
+        raise EnvError(f"environment id {env_id!r} must look like PREFIX:NAME with PREFIX in {', '.join(PREFIXES)} "
+                       "(e.g. dmc:cartpole_swingup, atari:Pong, gym:Pendulum-v1)")
+    prefix = env_id.split(":", 1)[0]
+    obs = obs or ("pixels" if prefix == "atari" else "states")
+    if obs not in OBS_KINDS:
+        raise EnvError(f"obs must be one of {', '.join(OBS_KINDS)}, got {obs!r}")
+    prefix, name = env_id.split(":", 1)
+    if prefix == "dmc":
+        from otil.envs.dmc import DMCEnv
+        return DMCEnv(name=name, obs=obs, seed=seed, **kw)
+    if prefix == "atari":
+        from otil.envs.atari import make_atari
+        return make_atari(name=name, obs=obs, seed=seed, **kw)
+    if prefix == "gym":
+        from otil.envs.gym_env import make_gym
+        return make_gym(name=name, obs=obs, seed=seed, **kw)
+    raise EnvError(f"unknown environment prefix {prefix!r} in {env_id!r}; valid: {', '.join(PREFIXES)}")
+
+
+__all__ = ["EnvError", "OBS_KINDS", "PREFIXES", "make"]

@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from otil.data import ReplayBuffer
+
+
+def episode(T, start=0.0, d=2):
+    obs = (start + np.arange(T, dtype=np.float32))[:, None].repeat(d, 1)
+    return dict(obs=obs, action=np.zeros((T, 1), np.float32), reward=np.arange(T, dtype=np.float32) + start,
+                next_obs=obs + 1)
+
+
+def test_nstep_returns_stop_at_episode_end_and_bootstrap_correctly():
+    rb = ReplayBuffer(capacity=100, obs_shape=(2,), action_shape=(1,), nstep=3, gamma=0.5)
+    rb.add_episode(**episode(5), terminated=True)
+    rng = np.random.default_rng(0)
+    b = rb.sample(200, rng)
+    t = b.obs[:, 0].numpy().astype(int)
+    for k in range(200):
+        i = t[k]
+        h = min(3, 5 - i)
+        ret = sum(0.5**j * (i + j) for j in range(h))
+        assert b.reward[k].item() == pytest.approx(ret)
+        assert b.next_obs[k, 0].item() == i + h
+        terminal = i + h == 5
+        assert b.discount[k].item() == pytest.approx(0.0 if terminal else 0.5**h)
+
+
+def test_truncated_episode_bootstraps():
+    rb = ReplayBuffer(capacity=10, obs_shape=(2,), action_shape=(1,), nstep=1, gamma=0.9)
+    rb.add_episode(**episode(3), terminated=False)
+    b = rb.sample(50, np.random.default_rng(0))
+    assert (b.discount.numpy() == np.float32(0.9)).all()
+
+
+def test_ring_buffer_wraps_and_keeps_windows_consistent():
+    rb = ReplayBuffer(capacity=7, obs_shape=(2,), action_shape=(1,), nstep=2, gamma=1.0)
+    for e in range(4):
+        rb.add_episode(**episode(3, start=100 * e), terminated=True)
+    assert len(rb) == 7
+    b = rb.sample(500, np.random.default_rng(1))
+    # every sampled window stays inside one episode
+    assert ((b.next_obs[:, 0] - b.obs[:, 0]) <= 2).all() and ((b.next_obs[:, 0] - b.obs[:, 0]) >= 1).all()
+
+
+def test_bad_episodes_rejected():
+    rb = ReplayBuffer(capacity=10, obs_shape=(2,), action_shape=(1,))
+    ep = episode(3)
+    ep["reward"] = ep["reward"][:2]
+    with pytest.raises(ValueError, match="one non-zero length"):
+        rb.add_episode(**ep, terminated=True)
+    ep = episode(3)
+    ep["reward"][1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        rb.add_episode(**ep, terminated=True)

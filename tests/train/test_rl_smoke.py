@@ -1,0 +1,40 @@
+"""Smoke runs of the RL backbone and the loop on CPU (a few thousand frames)."""
+
+import csv
+import json
+
+import numpy as np
+import torch
+
+from otil.agents import SAC, SACConfig
+from otil.data import ReplayBuffer
+from otil.train.run import rl
+
+
+def test_sac_learns_a_one_step_bandit():
+    # reward = -(a - 0.5)^2 at every step of 1-step episodes: the mean action must approach 0.5
+    torch.manual_seed(0)
+    agent = SAC(obs_dim=1, action_dim=1, config=SACConfig(hidden_dim=64, lr=3e-3, batch_size=64, seed_frames=0, update_every=1),
+                action_repeat=1, seed=0)
+    rb = ReplayBuffer(capacity=5000, obs_shape=(1,), action_shape=(1,))
+    obs = np.zeros(1, np.float32)
+    for step in range(1, 1500):
+        a = agent.act(obs, step, eval_mode=False)
+        rb.add_episode(obs=obs[None], action=a[None], reward=np.array([-(a[0] - 0.5) ** 2]), next_obs=obs[None], terminated=True)
+        agent.update(rb, step)
+    assert abs(agent.act(obs, 0, eval_mode=True)[0] - 0.5) < 0.15
+
+
+def test_rl_smoke_run_writes_logs_and_is_reproducible(tmp_path):
+    kw = dict(env_id="dmc:cartpole_swingup", frames=2000, hidden_dim=32, seed_frames=1000, eval_every=1000,
+              eval_episodes=1, progress=False)
+    s1 = rl(out=str(tmp_path / "a"), seed=3, **kw)
+    s2 = rl(out=str(tmp_path / "b"), seed=3, **kw)
+    assert s1["final_eval_return"] == s2["final_eval_return"]
+    rows = list(csv.DictReader(open(tmp_path / "a" / "eval.csv")))
+    assert [int(r["frame"]) for r in rows] == [0, 1000, 2000]
+    train_rows = list(csv.DictReader(open(tmp_path / "a" / "train.csv")))
+    assert [int(r["frame"]) for r in train_rows] == [1000, 2000] and all(int(r["length"]) == 500 for r in train_rows)
+    cfg = json.load(open(tmp_path / "a" / "config.json"))
+    assert cfg["env"] == "dmc:cartpole_swingup" and cfg["agent_config"]["hidden_dim"] == 32
+    assert (tmp_path / "a" / "agent.pt").exists()
