@@ -66,11 +66,20 @@ def _presets(args: argparse.Namespace) -> int:
 
 
 def _rl(args: argparse.Namespace) -> int:
-    from otil.train.run import rl
+    from otil.train.run import resume_rl, rl
 
-    summary = rl(env_id=args.env, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
-                 seed_frames=args.seed_frames, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                 device=args.device, progress=not args.no_progress)
+    if args.resume:
+        summary = resume_rl(args.resume, progress=not args.no_progress)
+        args.out, args.env = args.resume, "resumed run"
+    elif not (args.env and args.out):
+        raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
+    else:
+        summary = rl(env_id=args.env, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
+                     seed_frames=args.seed_frames, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                     device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every)
+    if summary.get("interrupted"):
+        print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
+        return 130
     print(f"{args.env}: final evaluation return {summary['final_eval_return']:.1f} after {summary['frames']} frames "
           f"({summary['fps']:.0f} frames/s); run directory {args.out}")
     return 0
@@ -93,10 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     rl = sub.add_parser("rl", help="train an agent on the environment's true reward (how experts are made)",
                         description="Reinforcement learning on the true reward with SAC (DMC from states). Logs "
                         "eval.csv / train.csv, config.json and agent.pt under --out.")
-    rl.add_argument("--env", required=True, help="environment id, e.g. dmc:cartpole_swingup")
+    rl.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
     rl.add_argument("--frames", type=int, default=100_000, help="environment frames (steps x action repeat); default 100000")
     rl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    rl.add_argument("--out", required=True, help="run directory")
+    rl.add_argument("--out", help="run directory")
+    rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
+    rl.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
     rl.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper: 1024; 256 is the CPU preset)")
     rl.add_argument("--seed-frames", type=int, default=None, help="random-action frames before learning (paper: 12000)")
     rl.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from otil.data.replay import ReplayBuffer
+from otil.train import checkpoint as ckpt
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
@@ -45,6 +47,8 @@ class LoopConfig:
     """episodes per evaluation (deterministic policy, true return)"""
     seed: int = 0
     """seeds the environments and numpy"""
+    checkpoint_every: int = 50_000
+    """frames between checkpoints (written at the next episode end)"""
 
 
 class CSVLog:
@@ -90,37 +94,95 @@ def train(
     out: str,
     reward_fn: RewardFn | None = None,
     progress: bool = True,
+    resume: bool = False,
 ) -> dict[str, Any]:
-    """Run Algorithm 1; returns a summary (final and best evaluation returns, frames, wall time)."""
+    """Run Algorithm 1; returns a summary (final evaluation return, frames, wall time).
+
+    Checkpoints (``checkpoint.pt``, atomic) are written at the first episode end
+    after every ``config.checkpoint_every`` frames, and at the next episode end
+    after SIGINT or SIGTERM, which then stops the run (``summary["interrupted"]``).
+    ``resume=True`` continues from ``<out>/checkpoint.pt``.
+    """
     os.makedirs(out, exist_ok=True)
     repeat = int(getattr(env, "action_repeat", 1))
-    eval_log = CSVLog(os.path.join(out, "eval.csv"), ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
-    train_log = CSVLog(os.path.join(out, "train.csv"),
-                       ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
+    eval_path, train_path = os.path.join(out, "eval.csv"), os.path.join(out, "train.csv")
+    ckpt_path = os.path.join(out, ckpt.CHECKPOINT)
+    counters = {"step": 0, "episode": 0, "next_eval": 0, "next_ckpt": config.checkpoint_every, "wall": 0.0,
+                "eval_rows": 0, "train_rows": 0, "last_eval": None}
+    if resume:
+        if not os.path.exists(ckpt_path):
+            raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
+        state = ckpt.load(ckpt_path)
+        agent.load_state_dict(state["agent"])
+        replay.load_state_dict(state["replay"])
+        if reward_fn is not None and hasattr(reward_fn, "load_state_dict") and state.get("rewarder") is not None:
+            reward_fn.load_state_dict(state["rewarder"])
+        ckpt.set_global_rng_state(state["rng"])
+        ckpt.set_env_rng_state(env, state["env_rng"])
+        ckpt.set_env_rng_state(eval_env, state["eval_env_rng"])
+        counters = state["counters"]
+        if counters.get("done"):
+            with open(os.path.join(out, "summary.json")) as f:
+                return json.load(f)  # finished already: nothing to continue
+        ckpt.truncate_csv(eval_path, counters["eval_rows"])
+        ckpt.truncate_csv(train_path, counters["train_rows"])
+        obs, _ = env.reset()
+    else:
+        for path in (eval_path, train_path, ckpt_path):
+            if os.path.exists(path):
+                os.remove(path)
+        obs, _ = env.reset(seed=config.seed)
+        eval_env.reset(seed=config.seed + 10_000)
+    eval_log = CSVLog(eval_path, ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
+    train_log = CSVLog(train_path, ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
     total_steps = config.frames // repeat
-    obs, _ = env.reset(seed=config.seed)
-    eval_env.reset(seed=config.seed + 10_000)
-    ep = {"obs": [], "action": [], "reward": [], "next_obs": []}
-    episode, step, t0, last_eval = 0, 0, time.time(), None
-    next_eval = 0
-    bar = tqdm(total=config.frames, unit="frame", disable=not progress, dynamic_ncols=True)
+    step, episode = counters["step"], counters["episode"]
+    t0 = time.time() - counters["wall"]
+    last_eval = counters["last_eval"]
+    ep: dict[str, list] = {"obs": [], "action": [], "reward": [], "next_obs": []}
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def save() -> None:
+        counters.update(step=step, episode=episode, wall=time.time() - t0, last_eval=last_eval)
+        ckpt.save_atomic({
+            "agent": agent.state_dict(), "replay": replay.state_dict(),
+            "rewarder": reward_fn.state_dict() if hasattr(reward_fn, "state_dict") else None,
+            "rng": ckpt.global_rng_state(), "env_rng": ckpt.env_rng_state(env),
+            "eval_env_rng": ckpt.env_rng_state(eval_env), "counters": dict(counters),
+        }, ckpt_path)
+
+    def log_eval(ret: float) -> None:
+        wall = time.time() - t0
+        eval_log.write({"frame": step * repeat, "step": step, "episode": episode, "eval_return": ret,
+                        "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
+        counters["eval_rows"] += 1
+
+    bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True)
     metrics: dict[str, float] = {}
-    while step < total_steps:
-        frame = step * repeat
-        if frame >= next_eval:
-            last_eval = evaluate(eval_env, agent, config.eval_episodes, step)
-            wall = time.time() - t0
-            eval_log.write({"frame": frame, "step": step, "episode": episode, "eval_return": last_eval,
-                            "wall_time": wall, "fps": frame / max(wall, 1e-9)})
-            next_eval += config.eval_every
-        action = agent.act(obs, step, eval_mode=False)
-        next_obs, r, term, trunc, _ = env.step(action)
-        for k, v in (("obs", obs), ("action", action), ("reward", r), ("next_obs", next_obs)):
-            ep[k].append(v)
-        obs = next_obs
-        step += 1
-        metrics = agent.update(replay, step) or metrics
-        if term or trunc:
+    try:
+        while step < total_steps:
+            if step * repeat >= counters["next_eval"]:
+                last_eval = evaluate(eval_env, agent, config.eval_episodes, step)
+                log_eval(last_eval)
+                counters["next_eval"] += config.eval_every
+            action = agent.act(obs, step, eval_mode=False)
+            next_obs, r, term, trunc, _ = env.step(action)
+            for k, v in (("obs", obs), ("action", action), ("reward", r), ("next_obs", next_obs)):
+                ep[k].append(v)
+            obs = next_obs
+            step += 1
+            metrics = agent.update(replay, step) or metrics
+            bar.update(repeat)
+            if step % 100 == 0:
+                bar.set_postfix(fps=f"{step * repeat / max(time.time() - t0, 1e-9):.0f}",
+                                eval=f"{last_eval:.1f}" if last_eval is not None else "-")
+            if not (term or trunc):
+                continue
             next_seq = np.asarray(ep["next_obs"])
             true = np.asarray(ep["reward"], np.float32)
             rewards = true if reward_fn is None else np.asarray(reward_fn(next_seq), np.float32)
@@ -130,22 +192,32 @@ def train(
             train_log.write({"frame": step * repeat, "step": step, "episode": episode, "true_return": float(true.sum()),
                              "imitation_return": float(rewards.sum()) if reward_fn else "", "length": len(true),
                              "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
+            counters["train_rows"] += 1
             episode += 1
-            obs, _ = env.reset()
             ep = {k: [] for k in ep}
-        bar.update(repeat)
-        if step % 100 == 0:
-            bar.set_postfix(fps=f"{step * repeat / max(time.time() - t0, 1e-9):.0f}",
-                            eval=f"{last_eval:.1f}" if last_eval is not None else "-")
-    final = evaluate(eval_env, agent, config.eval_episodes, step)
+            if stop["signal"] is not None or step * repeat >= counters["next_ckpt"]:
+                while counters["next_ckpt"] <= step * repeat:
+                    counters["next_ckpt"] += config.checkpoint_every
+                save()  # at an episode boundary, before the next reset draws from the env's RNG
+                if stop["signal"] is not None:
+                    break
+            obs, _ = env.reset()
+        interrupted = stop["signal"] is not None
+        final = None
+        if not interrupted:
+            final = evaluate(eval_env, agent, config.eval_episodes, step)
+            log_eval(final)
+            counters["done"] = True
+            save()
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        bar.close()
+        eval_log.close()
+        train_log.close()
     wall = time.time() - t0
-    eval_log.write({"frame": total_steps * repeat, "step": step, "episode": episode, "eval_return": final,
-                    "wall_time": wall, "fps": total_steps * repeat / max(wall, 1e-9)})
-    bar.close()
-    eval_log.close()
-    train_log.close()
-    summary = {"final_eval_return": final, "frames": total_steps * repeat, "episodes": episode, "wall_time": wall,
-               "fps": total_steps * repeat / max(wall, 1e-9), "last_metrics": metrics}
+    summary = {"final_eval_return": final, "frames": step * repeat, "episodes": episode, "wall_time": wall,
+               "fps": step * repeat / max(wall, 1e-9), "interrupted": interrupted, "last_metrics": metrics}
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     return summary

@@ -29,8 +29,13 @@ def rl(
     eval_episodes: int = 5,
     device: str = "cpu",
     progress: bool = True,
+    checkpoint_every: int = 50_000,
+    resume: bool = False,
 ) -> dict[str, Any]:
-    """RL on the environment's true reward (how experts are made, Section 4.1). States with SAC."""
+    """RL on the environment's true reward (how experts are made, Section 4.1). States with SAC.
+
+    ``resume=True`` continues the run in ``out`` from its last checkpoint.
+    """
     np.random.seed(seed)
     torch.manual_seed(seed)
     env = make(env_id, obs="states", seed=seed)
@@ -44,11 +49,29 @@ def rl(
                 action_repeat=repeat, device=device, seed=seed)
     replay = ReplayBuffer(capacity=max(frames // repeat, 1), obs_shape=env.observation_space.shape,
                           action_shape=env.action_space.shape, nstep=1, gamma=config.discount)
-    loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed)
+    loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
+                      checkpoint_every=checkpoint_every)
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "config.json"), "w") as f:
-        json.dump({"otil_version": __version__, "command": "rl", "env": env_id, "obs": "states", "agent": "sac",
-                   "agent_config": asdict(config), "loop": asdict(loop), "device": device}, f, indent=2)
-    summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out, progress=progress)
-    torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
+    args = {"env_id": env_id, "frames": frames, "seed": seed, "hidden_dim": hidden_dim, "seed_frames": seed_frames,
+            "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device, "checkpoint_every": checkpoint_every}
+    if not resume:
+        with open(os.path.join(out, "config.json"), "w") as f:
+            json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": "states", "agent": "sac",
+                       "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
+    summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out, progress=progress,
+                    resume=resume)
+    if not summary.get("interrupted"):
+        torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
     return summary
+
+
+def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
+    """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with."""
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{run_dir} has no config.json: not an otil run directory")
+    with open(path) as f:
+        cfg = json.load(f)
+    if cfg.get("command") != "rl":
+        raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil rl'")
+    return rl(out=run_dir, progress=progress, resume=True, **cfg["args"])

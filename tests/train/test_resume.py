@@ -1,0 +1,65 @@
+"""Checkpoints: SIGKILL at any moment, resume, same frame sequence, same results."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from otil.train import checkpoint as ckpt
+
+ARGS = ["--env", "dmc:cartpole_swingup", "--frames", "6000", "--hidden-dim", "32", "--seed-frames", "1000",
+        "--eval-every", "2000", "--eval-episodes", "1", "--checkpoint-every", "1000", "--no-progress"]
+
+
+def otil(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "otil.cli", "rl", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def wait_for(path, timeout=120):
+    t = time.time()
+    while not os.path.exists(path):
+        if time.time() - t > timeout:
+            raise TimeoutError(path)
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("kill_signal", [signal.SIGKILL, signal.SIGTERM])
+def test_killed_run_resumes_with_the_same_frame_sequence_and_returns(tmp_path, kill_signal):
+    ref, run = str(tmp_path / "ref"), str(tmp_path / "run")
+    assert otil("--out", ref, *ARGS).wait() == 0
+    p = otil("--out", run, *ARGS)
+    wait_for(os.path.join(run, ckpt.CHECKPOINT))
+    time.sleep(1.5)  # somewhere inside a later episode
+    p.send_signal(kill_signal)
+    code = p.wait()
+    assert code == (-9 if kill_signal == signal.SIGKILL else 130)
+    state = ckpt.load(os.path.join(run, ckpt.CHECKPOINT))  # readable, never torn
+    assert state["counters"]["step"] > 0
+    for name in ("eval.csv", "train.csv"):
+        rows(os.path.join(run, name))  # readable
+    assert otil("--resume", run, "--no-progress").wait() == 0
+    for name, key in (("eval.csv", "eval_return"), ("train.csv", "true_return")):
+        got, want = rows(os.path.join(run, name)), rows(os.path.join(ref, name))
+        assert [r["frame"] for r in got] == [r["frame"] for r in want]  # no gap, no duplicate
+        assert [float(r[key]) for r in got] == pytest.approx([float(r[key]) for r in want], abs=1e-6)
+
+
+def test_resume_without_checkpoint_says_so(tmp_path):
+    p = otil("--resume", str(tmp_path), "--no-progress")
+    assert p.wait() != 0 and b"config.json" in p.stderr.read()
+
+
+def test_atomic_save_leaves_no_temp_files(tmp_path):
+    path = str(tmp_path / "c.pt")
+    ckpt.save_atomic({"a": 1}, path)
+    ckpt.save_atomic({"a": 2}, path)
+    assert ckpt.load(path) == {"a": 2} and os.listdir(tmp_path) == ["c.pt"]
