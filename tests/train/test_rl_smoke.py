@@ -36,5 +36,5 @@ def test_rl_smoke_run_writes_logs_and_is_reproducible(tmp_path):
     train_rows = list(csv.DictReader(open(tmp_path / "a" / "train.csv")))
     assert [int(r["frame"]) for r in train_rows] == [1000, 2000] and all(int(r["length"]) == 500 for r in train_rows)
     cfg = json.load(open(tmp_path / "a" / "config.json"))
-    assert cfg["env"] == "dmc:cartpole_swingup" and cfg["agent_config"]["hidden_dim"] == 32
+    assert cfg["args"]["env_id"] == "dmc:cartpole_swingup" and cfg["agent_config"]["hidden_dim"] == 32
     assert (tmp_path / "a" / "agent.pt").exists()
