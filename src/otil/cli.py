@@ -85,6 +85,35 @@ def _rl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seeds(text: str) -> list[int]:
+    """'0-9' or '0,3,5' -> list of ints."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
+    return out
+
+
+def _expert(args: argparse.Namespace) -> int:
+    from otil.train.run import expert
+
+    info = expert(env_id=args.env, out=args.out, seeds=_seeds(args.seeds), frames=args.frames,
+                  hidden_dim=args.hidden_dim, progress=not args.no_progress)
+    for s, r in info["returns"].items():
+        print(f"seed {s}: {r:.1f}" + ("  <- best" if int(s) == info["best_seed"] else ""))
+    print(f"best run: {info['best_run']}  (make demos: otil demos --expert {info['best_run']} --out demos.npz)")
+    return 0
+
+
+def _demos(args: argparse.Namespace) -> int:
+    from otil.train.run import make_demos
+
+    res = make_demos(expert=args.expert, out=args.out, num_demos=args.num, seed=args.seed, pixels=args.pixels,
+                     progress=not args.no_progress)
+    print(f"wrote {res['num_demos']} demos to {res['path']}: returns " + ", ".join(f"{r:.0f}" for r in res["returns"]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="otil",
@@ -115,6 +144,26 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     rl.add_argument("--no-progress", action="store_true", help="no progress bar")
     rl.set_defaults(func=_rl)
+    ex = sub.add_parser("expert", help="train several seeds on the true reward and keep the best (Section 4.1)",
+                        description="One 'otil rl' run per seed under OUT/seed_<s>; OUT/best.json names the seed with "
+                        "the best final evaluation return. Rerunning skips finished seeds and resumes an interrupted one.")
+    ex.add_argument("--env", required=True, help="environment id, e.g. dmc:cartpole_swingup")
+    ex.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,2,5 (default 0-9, as the paper)")
+    ex.add_argument("--frames", type=int, default=200_000, help="frames per seed (default 200000)")
+    ex.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper 1024; 256 for CPU)")
+    ex.add_argument("--out", required=True, help="directory for the runs")
+    ex.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ex.set_defaults(func=_expert)
+    dm = sub.add_parser("demos", help="roll out an expert into a demonstration set",
+                        description="Roll out the deterministic policy of a finished 'otil rl' run and save a "
+                        "lossless, self-describing demo set (.npz): states, actions, true rewards, and frames with --pixels.")
+    dm.add_argument("--expert", required=True, help="run directory of the expert (has agent.pt)")
+    dm.add_argument("--out", required=True, help="output file, e.g. demos/cartpole_swingup.npz")
+    dm.add_argument("--num", type=int, default=10, help="number of demos (default 10, as the paper)")
+    dm.add_argument("--seed", type=int, default=1000, help="seed of the first demo's episode (default 1000)")
+    dm.add_argument("--pixels", action="store_true", help="also record the 84x84 frames, for pixel-based imitation")
+    dm.add_argument("--no-progress", action="store_true", help="no progress bar")
+    dm.set_defaults(func=_demos)
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)

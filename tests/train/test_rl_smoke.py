@@ -1,6 +1,8 @@
 """Smoke runs of the RL backbone and the loop on CPU (a few thousand frames)."""
 
 import csv
+
+import pytest
 import json
 
 import numpy as np
@@ -38,3 +40,21 @@ def test_rl_smoke_run_writes_logs_and_is_reproducible(tmp_path):
     cfg = json.load(open(tmp_path / "a" / "config.json"))
     assert cfg["args"]["env_id"] == "dmc:cartpole_swingup" and cfg["agent_config"]["hidden_dim"] == 32
     assert (tmp_path / "a" / "agent.pt").exists()
+
+
+def test_expert_and_demos_commands(tmp_path):
+    from otil.data import load_demos
+    from otil.train.run import expert, make_demos
+
+    info = expert(env_id="dmc:cartpole_swingup", out=str(tmp_path / "ex"), seeds=[0, 1], frames=1000,
+                  hidden_dim=16, seed_frames=500, eval_every=1000, eval_episodes=1, progress=False)
+    assert set(info["returns"]) == {"0", "1"} and info["best_return"] == max(info["returns"].values())
+    again = expert(env_id="dmc:cartpole_swingup", out=str(tmp_path / "ex"), seeds=[0, 1], frames=1000,
+                   hidden_dim=16, seed_frames=500, eval_every=1000, eval_episodes=1, progress=False)
+    assert again == info  # finished seeds are not rerun
+    res = make_demos(expert=info["best_run"], out=str(tmp_path / "d.npz"), num_demos=2, pixels=True, progress=False)
+    ds = load_demos(res["path"], obs="pixels", env_id="dmc:cartpole_swingup")
+    assert len(ds) == 2 and ds.observations[0].shape == (501, 9, 84, 84) and ds.actions[0].shape == (500, 1)
+    assert ds.meta["made_by"]["command"] == "otil demos" and ds.returns.tolist() == pytest.approx(res["returns"])
+    st = load_demos(res["path"], obs="states")
+    assert st.observations[0].shape == (501, 5)

@@ -1,5 +1,6 @@
-"""Data: the replay buffer (and, next, demonstration sets)."""
+"""Data: demonstration sets (format, load, validate) and the replay buffer."""
 
+from otil.data.demos import DemoError, DemoSet, load_demos, save_demos
 from otil.data.replay import Batch, ReplayBuffer
 
-__all__ = ["Batch", "ReplayBuffer"]
+__all__ = ["Batch", "DemoError", "DemoSet", "ReplayBuffer", "load_demos", "save_demos"]

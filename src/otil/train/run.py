@@ -75,3 +75,88 @@ def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
     if cfg.get("command") != "rl":
         raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil rl'")
     return rl(out=run_dir, progress=progress, resume=True, **cfg["args"])
+
+
+def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC, dict[str, Any]]:
+    """The trained agent of an ``otil rl`` run (``agent.pt`` + ``config.json``)."""
+    for name in ("config.json", "agent.pt"):
+        if not os.path.exists(os.path.join(run_dir, name)):
+            raise FileNotFoundError(f"{run_dir} has no {name}: not a finished otil rl run")
+    with open(os.path.join(run_dir, "config.json")) as f:
+        cfg = json.load(f)
+    env = make(cfg["args"]["env_id"], obs="states")
+    agent = SAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0],
+                config=SACConfig(**cfg["agent_config"]), action_repeat=int(env.action_repeat), device=device)
+    agent.load_state_dict(torch.load(os.path.join(run_dir, "agent.pt"), map_location=device, weights_only=False))
+    return agent, cfg
+
+
+def make_demos(*, expert: str, out: str, num_demos: int = 10, seed: int = 1000, pixels: bool = False,
+               progress: bool = True) -> dict[str, Any]:
+    """Roll out an expert's deterministic policy into a demo set (states, and frames with ``pixels``)."""
+    from tqdm import tqdm
+
+    from otil.data import save_demos
+
+    agent, cfg = load_agent(expert)
+    env_id = cfg["args"]["env_id"]
+    env = make(env_id, obs="states", seed=seed, record_pixels=pixels)
+    states, frames, actions, rewards = [], [], [], []
+    for i in tqdm(range(num_demos), desc="demos", disable=not progress):
+        obs, info = env.reset(seed=seed + i)
+        s, p, a, r = [obs], [info["pixels"]] if pixels else [], [], []
+        done = False
+        while not done:
+            act = agent.act(obs, 0, eval_mode=True)
+            obs, rew, term, trunc, info = env.step(act)
+            s.append(obs)
+            a.append(act)
+            r.append(rew)
+            if pixels:
+                p.append(info["pixels"])
+            done = term or trunc
+        states.append(np.asarray(s, np.float32))
+        actions.append(np.asarray(a, np.float32))
+        rewards.append(np.asarray(r, np.float32))
+        if pixels:
+            frames.append(np.asarray(p, np.uint8))
+    save_demos(out, env_id=env_id, states=states, actions=actions, rewards=rewards, pixels=frames if pixels else None,
+               action_space={"kind": "box", "shape": list(env.action_space.shape), "low": -1.0, "high": 1.0},
+               made_by={"command": "otil demos", "expert": os.path.abspath(expert), "seed": seed,
+                        "expert_eval_return": _final_return(expert)})
+    returns = [float(x.sum()) for x in rewards]
+    return {"path": out, "num_demos": num_demos, "returns": returns, "mean_return": float(np.mean(returns))}
+
+
+def _final_return(run_dir: str) -> float | None:
+    path = os.path.join(run_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f).get("final_eval_return")
+
+
+def expert(*, env_id: str, out: str, seeds: list[int], frames: int, progress: bool = True, **kw: Any) -> dict[str, Any]:
+    """Train one ``rl`` run per seed (Section 4.1: 10 seeds) and keep the best by final evaluation return.
+
+    Runs live in ``<out>/seed_<s>``; ``<out>/best.json`` names the winner. Finished
+    seeds are not rerun; an interrupted one resumes from its checkpoint.
+    """
+    results = {}
+    for s in seeds:
+        run = os.path.join(out, f"seed_{s}")
+        done = _final_return(run) is not None and os.path.exists(os.path.join(run, "agent.pt"))
+        if done:
+            results[s] = _final_return(run)
+            continue
+        resume = os.path.exists(os.path.join(run, "checkpoint.pt"))
+        summary = rl(env_id=env_id, out=run, frames=frames, seed=s, progress=progress, resume=resume, **kw)
+        if summary.get("interrupted"):
+            raise KeyboardInterrupt(f"interrupted during seed {s}; rerun the same command to continue")
+        results[s] = summary["final_eval_return"]
+    best = max(results, key=lambda k: results[k])
+    info = {"env_id": env_id, "returns": {str(k): v for k, v in results.items()}, "best_seed": best,
+            "best_return": results[best], "best_run": os.path.join(out, f"seed_{best}")}
+    with open(os.path.join(out, "best.json"), "w") as f:
+        json.dump(info, f, indent=2)
+    return info
