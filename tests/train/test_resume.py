@@ -32,10 +32,17 @@ def wait_for(path, timeout=120):
         time.sleep(0.05)
 
 
-@pytest.mark.parametrize("kill_signal", [signal.SIGKILL, signal.SIGTERM])
-def test_killed_run_resumes_with_the_same_frame_sequence_and_returns(tmp_path, kill_signal):
-    ref, run = str(tmp_path / "ref"), str(tmp_path / "run")
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """One uninterrupted run, shared by the kill tests."""
+    ref = str(tmp_path_factory.mktemp("ref"))
     assert otil("--out", ref, *ARGS).wait() == 0
+    return ref
+
+
+@pytest.mark.parametrize("kill_signal", [signal.SIGKILL, signal.SIGTERM])
+def test_killed_run_resumes_with_the_same_frame_sequence_and_returns(tmp_path, reference, kill_signal):
+    ref, run = reference, str(tmp_path / "run")
     p = otil("--out", run, *ARGS)
     wait_for(os.path.join(run, ckpt.CHECKPOINT))
     time.sleep(1.5)  # somewhere inside a later episode
