@@ -74,7 +74,7 @@ def _rl(args: argparse.Namespace) -> int:
     elif not (args.env and args.out):
         raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
     else:
-        summary = rl(env_id=args.env, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
+        summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
                      seed_frames=args.seed_frames, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                      device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every)
     if summary.get("interrupted"):
@@ -129,9 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--T", type=int, default=100, help="steps per trajectory (default 100)")
     demo.set_defaults(func=_rewards_demo)
     rl = sub.add_parser("rl", help="train an agent on the environment's true reward (how experts are made)",
-                        description="Reinforcement learning on the true reward with SAC (DMC from states). Logs "
+                        description="Reinforcement learning on the true reward: SAC (DMC states), DrQ-v2 (DMC pixels), DQN (Atari). Logs "
                         "eval.csv / train.csv, config.json and agent.pt under --out.")
     rl.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
+    rl.add_argument("--obs", choices=["states", "pixels"], default=None,
+                    help="observations: states (SAC) or pixels (DrQ-v2; Atari always pixels, DQN)")
     rl.add_argument("--frames", type=int, default=100_000, help="environment frames (steps x action repeat); default 100000")
     rl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     rl.add_argument("--out", help="run directory")

@@ -11,16 +11,52 @@ import numpy as np
 import torch
 
 from otil import __version__
-from otil.agents import SAC, SACConfig
-from otil.data import ReplayBuffer
+from otil.agents import DQN, SAC, DQNConfig, DrQv2, DrQv2Config, SACConfig
+from otil.data import PixelReplayBuffer, ReplayBuffer
 from otil.envs import make
 from otil.train.loop import LoopConfig, train
+
+
+def build(
+    *, env_id: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None, seed_frames: int | None,
+    device: str,
+) -> tuple[Any, Any, Any, Any, str, Any]:
+    """Environment pair, backbone and replay for an observation type (Section 4's pairing).
+
+    States with a continuous action space: SAC. Pixels with continuous actions
+    (DMC): DrQ-v2 with a frame-once replay, n-step 3, buffer 150000. Discrete
+    actions (Atari): DQN, n-step 3, buffer 1M. Returns
+    (env, eval_env, agent, replay, agent name, agent config).
+    """
+    env = make(env_id, obs=obs, seed=seed)
+    eval_env = make(env_id, obs=obs, seed=seed + 10_000)
+    repeat = int(getattr(env, "action_repeat", 1))
+    overrides = {k: v for k, v in (("hidden_dim", hidden_dim), ("seed_frames", seed_frames)) if v is not None}
+    steps = max(frames // repeat, 1)
+    space, shape = env.action_space, env.observation_space.shape
+    if hasattr(space, "n"):
+        config: Any = DQNConfig(**overrides)
+        agent: Any = DQN(obs_shape=shape, num_actions=int(space.n), config=config, action_repeat=repeat, device=device, seed=seed)
+        replay: Any = PixelReplayBuffer(capacity=min(steps, 1_000_000), frame_shape=(1, *shape[1:]), action_shape=(),
+                                        frame_stack=shape[0], action_dtype=np.int64, nstep=3, gamma=config.discount)
+        return env, eval_env, agent, replay, "dqn", config
+    if len(shape) == 3:
+        config = DrQv2Config(**overrides)
+        agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
+        replay = PixelReplayBuffer(capacity=min(steps, 150_000), frame_shape=(3, *shape[1:]), action_shape=space.shape,
+                                   frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
+        return env, eval_env, agent, replay, "drqv2", config
+    config = SACConfig(**overrides)
+    agent = SAC(obs_dim=shape[0], action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
+    replay = ReplayBuffer(capacity=steps, obs_shape=shape, action_shape=space.shape, nstep=1, gamma=config.discount)
+    return env, eval_env, agent, replay, "sac", config
 
 
 def rl(
     *,
     env_id: str,
     out: str,
+    obs: str | None = None,
     frames: int = 100_000,
     seed: int = 0,
     hidden_dim: int | None = None,
@@ -32,32 +68,25 @@ def rl(
     checkpoint_every: int = 50_000,
     resume: bool = False,
 ) -> dict[str, Any]:
-    """RL on the environment's true reward (how experts are made, Section 4.1). States with SAC.
+    """RL on the environment's true reward (how experts are made, Section 4.1).
 
+    SAC from states, DrQ-v2 from pixels, DQN on Atari (see :func:`build`).
     ``resume=True`` continues the run in ``out`` from its last checkpoint.
     """
     np.random.seed(seed)
     torch.manual_seed(seed)
-    env = make(env_id, obs="states", seed=seed)
-    eval_env = make(env_id, obs="states", seed=seed + 10_000)
-    if not hasattr(env.action_space, "shape") or env.action_space.shape is None or len(env.action_space.shape) != 1:
-        raise ValueError(f"{env_id}: SAC needs a continuous (Box) action space, got {env.action_space}")
-    overrides = {k: v for k, v in (("hidden_dim", hidden_dim), ("seed_frames", seed_frames)) if v is not None}
-    config = SACConfig(**overrides)
-    repeat = int(getattr(env, "action_repeat", 1))
-    agent = SAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0], config=config,
-                action_repeat=repeat, device=device, seed=seed)
-    replay = ReplayBuffer(capacity=max(frames // repeat, 1), obs_shape=env.observation_space.shape,
-                          action_shape=env.action_space.shape, nstep=1, gamma=config.discount)
+    env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
+                                                       hidden_dim=hidden_dim, seed_frames=seed_frames, device=device)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every)
     os.makedirs(out, exist_ok=True)
-    args = {"env_id": env_id, "frames": frames, "seed": seed, "hidden_dim": hidden_dim, "seed_frames": seed_frames,
-            "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device, "checkpoint_every": checkpoint_every}
+    args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
+            "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
+            "checkpoint_every": checkpoint_every}
     if not resume:
         with open(os.path.join(out, "config.json"), "w") as f:
-            json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": "states", "agent": "sac",
-                       "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
+            json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
+                       "agent": name, "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
     summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out, progress=progress,
                     resume=resume)
     if not summary.get("interrupted"):
@@ -84,6 +113,8 @@ def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC, dict[str, Any
             raise FileNotFoundError(f"{run_dir} has no {name}: not a finished otil rl run")
     with open(os.path.join(run_dir, "config.json")) as f:
         cfg = json.load(f)
+    if cfg.get("agent") != "sac":
+        raise ValueError(f"{run_dir}: demos are rolled out from state-based (SAC) experts, this run used {cfg.get('agent')}")
     env = make(cfg["args"]["env_id"], obs="states")
     agent = SAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0],
                 config=SACConfig(**cfg["agent_config"]), action_repeat=int(env.action_repeat), device=device)

@@ -1,0 +1,177 @@
+"""DrQ-v2 (Yarats et al. 2021) for DMC from pixels.
+
+DDPG with: DrQ-v2's conv encoder trained by the critic loss only; random-shift
+augmentation (pad 4, random crop, done with one bilinear ``grid_sample``);
+n-step returns (the replay's ``nstep``, 3); clipped double Q; a deterministic
+actor with scheduled exploration noise, std = linear(1.0 -> 0.1 over
+``std_schedule_frames``), clipped at 0.3 in the target policy smoothing.
+``agent.encoder`` is the RL encoder that OTIL's target encoder copies (Eq. 10).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from otil.nn import ConvEncoder
+
+
+@dataclass(frozen=True)
+class DrQv2Config:
+    """Hyper-parameters (defaults: the paper's Table 2 for DMC pixels)."""
+
+    lr: float = 1e-4
+    """Adam learning rate"""
+    batch_size: int = 256
+    """mini-batch size"""
+    hidden_dim: int = 1024
+    """MLP width of actor and critic heads"""
+    feature_dim: int = 50
+    """trunk output (LayerNorm + tanh) on top of the encoder"""
+    discount: float = 0.99
+    """gamma (n-step discounting is done by the replay)"""
+    tau: float = 0.01
+    """critic target soft-update rate"""
+    update_every: int = 2
+    """one update every this many agent steps"""
+    seed_frames: int = 12000
+    """uniformly random actions for the first frames"""
+    std_schedule_frames: int = 500_000
+    """exploration std goes linearly from 1.0 to 0.1 over these frames"""
+    stddev_clip: float = 0.3
+    """clip of the target policy smoothing noise"""
+
+    @classmethod
+    def cpu(cls, **kw: Any) -> "DrQv2Config":
+        """A smaller preset for CPU-only work (hidden 256, batch 128), labelled as such in logs."""
+        return cls(**{"hidden_dim": 256, "batch_size": 128, **kw})
+
+
+def random_shift(x: Tensor, pad: int = 4) -> Tensor:
+    """DrQ-v2's augmentation: replicate-pad by ``pad`` and take a random crop of the original size."""
+    n, _, h, w = x.shape
+    x = F.pad(x, (pad,) * 4, mode="replicate")
+    eps = 1.0 / (h + 2 * pad)
+    arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * pad, device=x.device)[:h]
+    arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
+    base = torch.cat([arange, arange.transpose(1, 0)], dim=2).unsqueeze(0).repeat(n, 1, 1, 1)
+    shift = torch.randint(0, 2 * pad + 1, size=(n, 1, 1, 2), device=x.device, dtype=x.dtype) * (2.0 / (h + 2 * pad))
+    return F.grid_sample(x, base + shift, padding_mode="zeros", align_corners=False)
+
+
+class _Trunk(nn.Sequential):
+    def __init__(self, repr_dim: int, feature_dim: int) -> None:
+        super().__init__(nn.Linear(repr_dim, feature_dim), nn.LayerNorm(feature_dim), nn.Tanh())
+
+
+class Actor(nn.Module):
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.trunk = _Trunk(repr_dim, feature_dim)
+        self.policy = nn.Sequential(nn.Linear(feature_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                                    nn.Linear(hidden, action_dim))
+
+    def forward(self, h: Tensor) -> Tensor:
+        return torch.tanh(self.policy(self.trunk(h)))
+
+
+class Critic(nn.Module):
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.trunk = _Trunk(repr_dim, feature_dim)
+
+        def q() -> nn.Sequential:
+            return nn.Sequential(nn.Linear(feature_dim + action_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
+                                 nn.ReLU(), nn.Linear(hidden, 1))
+
+        self.q1, self.q2 = q(), q()
+
+    def forward(self, h: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([self.trunk(h), a], dim=-1)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+
+
+class DrQv2:
+    """DrQ-v2 agent: ``act(obs, step, eval_mode)``, ``update(replay, step)``, ``encoder``."""
+
+    def __init__(self, *, obs_shape: tuple[int, int, int], action_dim: int, config: DrQv2Config = DrQv2Config(),
+                 action_repeat: int = 2, device: str = "cpu", seed: int = 0) -> None:
+        self.config, self.device, self.action_dim = config, torch.device(device), action_dim
+        self.action_repeat = action_repeat
+        self.seed_steps = config.seed_frames // action_repeat
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.encoder = ConvEncoder(obs_shape=obs_shape).to(self.device)
+        r, f, h = self.encoder.repr_dim, config.feature_dim, config.hidden_dim
+        self.actor = Actor(r, action_dim, f, h).to(self.device)
+        self.critic = Critic(r, action_dim, f, h).to(self.device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
+
+    def std(self, step: int) -> float:
+        frac = min(step * self.action_repeat / self.config.std_schedule_frames, 1.0)
+        return 1.0 + frac * (0.1 - 1.0)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, step: int, eval_mode: bool) -> np.ndarray:
+        if not eval_mode and step < self.seed_steps:
+            return self.rng.uniform(-1.0, 1.0, size=self.action_dim).astype(np.float32)
+        o = torch.as_tensor(obs, device=self.device)[None]
+        mu = self.actor(self.encoder(o))[0]
+        if eval_mode:
+            return mu.cpu().numpy()
+        a = mu + self.std(step) * torch.randn_like(mu)
+        return a.clamp(-1.0, 1.0).cpu().numpy()
+
+    def update(self, replay: Any, step: int) -> dict[str, float]:
+        c = self.config
+        if step % c.update_every or len(replay) < c.batch_size or step < self.seed_steps:
+            return {}
+        b = replay.sample(c.batch_size, self.rng, self.device)
+        obs = self.encoder(random_shift(b.obs.float()))
+        with torch.no_grad():
+            next_h = self.encoder(random_shift(b.next_obs.float()))
+            mu = self.actor(next_h)
+            noise = (torch.randn_like(mu) * self.std(step)).clamp(-c.stddev_clip, c.stddev_clip)
+            tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
+            target = b.reward + b.discount * torch.min(tq1, tq2)
+        q1, q2 = self.critic(obs, b.action.float())
+        critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        self.encoder_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.encoder_opt.step()
+
+        h = obs.detach()
+        mu = self.actor(h)
+        a = (mu + (torch.randn_like(mu) * self.std(step)).clamp(-c.stddev_clip, c.stddev_clip)).clamp(-1.0, 1.0)
+        aq1, aq2 = self.critic(h, a)
+        actor_loss = -torch.min(aq1, aq2).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        with torch.no_grad():
+            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
+                tp.lerp_(p, c.tau)
+        return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()),
+                "q": float(q1.mean().detach()), "std": self.std(step)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"config": asdict(self.config), "encoder": self.encoder.state_dict(), "actor": self.actor.state_dict(),
+                "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
+                "encoder_opt": self.encoder_opt.state_dict(), "actor_opt": self.actor_opt.state_dict(),
+                "critic_opt": self.critic_opt.state_dict(), "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for k in ("encoder", "actor", "critic", "critic_target", "encoder_opt", "actor_opt", "critic_opt"):
+            getattr(self, k).load_state_dict(state[k])
+        self.rng.bit_generator.state = state["rng"]

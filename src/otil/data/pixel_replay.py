@@ -1,0 +1,102 @@
+"""Pixel replay that stores each frame once and stacks on sampling.
+
+An episode of T transitions has T + 1 frames f_0 .. f_T (single 3 x H x W
+uint8 images, channels first). They are stored contiguously in a frame ring;
+transition t keeps the ring index of f_t and of its episode's first frame.
+Sampling rebuilds the stacks the environment served,
+
+    obs_t = [f_{t-k+1}, ..., f_t],  the first frame repeated before the start,
+
+so memory per transition is one frame (3 * 84 * 84 = 21 KiB) plus a few
+numbers: 150000 transitions (Table 2's pixel buffer) take about 3.2 GB,
+against 19 GB for stored 9-channel stacks of o_t and o_{t+1}. n-step targets
+as in :class:`otil.data.ReplayBuffer`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from otil.data.replay import Batch
+
+
+class PixelReplayBuffer:
+    """Frame-once ring buffer of pixel transitions; see the module doc."""
+
+    def __init__(self, *, capacity: int, frame_shape: tuple[int, int, int], action_shape: tuple[int, ...],
+                 frame_stack: int = 3, action_dtype: Any = np.float32, nstep: int = 3, gamma: float = 0.99) -> None:
+        self.capacity, self.k, self.nstep, self.gamma = capacity, frame_stack, nstep, gamma
+        self.frame_shape = tuple(frame_shape)
+        self.channels = frame_shape[0]
+        # room for `capacity` transitions plus the extra final frame of each stored episode
+        self.frame_cap = capacity + capacity // 2 + 2
+        self.frames = np.zeros((self.frame_cap, *frame_shape), np.uint8)
+        self.action = np.zeros((capacity, *action_shape), action_dtype)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.steps_left = np.zeros(capacity, np.int64)
+        self.frame_idx = np.zeros(capacity, np.int64)  # ring index of f_t
+        self.ep_start = np.zeros(capacity, np.int64)  # ring index of the episode's f_0
+        self.offset = np.zeros(capacity, np.int64)  # t within its episode
+        self.size = self.pos = self.fpos = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add_episode(self, *, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, terminated: bool) -> None:
+        """``obs`` / ``next_obs``: (T, 3k, H, W) stacks as served; only their newest frames are stored."""
+        T = len(action)
+        if not (len(obs) == len(next_obs) == len(reward) == T) or T == 0:
+            raise ValueError("episode arrays must share one non-zero length")
+        if not np.isfinite(np.asarray(reward, np.float64)).all():
+            raise ValueError("episode rewards contain NaN or inf")
+        c = self.channels
+        frames = np.concatenate([obs[:1, -c:], next_obs[:, -c:]], axis=0)  # f_0 .. f_T
+        fidx = (self.fpos + np.arange(T + 1)) % self.frame_cap
+        self.frames[fidx] = frames
+        idx = (self.pos + np.arange(T)) % self.capacity
+        self.action[idx], self.reward[idx] = action, reward
+        self.terminated[idx] = 0.0
+        self.terminated[idx[-1]] = float(terminated)
+        self.steps_left[idx] = T - np.arange(T)
+        self.frame_idx[idx] = fidx[:-1]
+        self.ep_start[idx] = fidx[0]
+        self.offset[idx] = np.arange(T)
+        self.pos = (self.pos + T) % self.capacity
+        self.fpos = (self.fpos + T + 1) % self.frame_cap
+        self.size = min(self.size + T, self.capacity)
+
+    def _stack(self, start: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """Stacks ending at frame ``offset`` of episodes starting at ring index ``start``."""
+        parts = [self.frames[(start + np.maximum(offset - j, 0)) % self.frame_cap] for j in range(self.k - 1, -1, -1)]
+        return np.concatenate(parts, axis=1)
+
+    def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
+        idx = rng.integers(0, self.size, size=batch_size)
+        h = np.minimum(self.nstep, self.steps_left[idx])
+        ret = np.zeros(batch_size, np.float32)
+        disc = np.ones(batch_size, np.float32)
+        for j in range(self.nstep):
+            live = j < h
+            jj = (idx + j) % self.capacity
+            ret += np.where(live, disc * self.reward[jj], 0.0).astype(np.float32)
+            disc = np.where(live, disc * self.gamma, disc).astype(np.float32)
+        last = (idx + h - 1) % self.capacity
+        disc = disc * (1.0 - self.terminated[last])
+        start, off = self.ep_start[idx], self.offset[idx]
+        obs = self._stack(start, off)
+        next_obs = self._stack(start, off + h)
+        t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
+        return Batch(obs=t(obs), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(next_obs))
+
+    def state_dict(self) -> dict[str, Any]:
+        keys = ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset")
+        return {**{k: getattr(self, k).copy() for k in keys}, "size": self.size, "pos": self.pos, "fpos": self.fpos}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for k in ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset"):
+            getattr(self, k)[...] = state[k]
+        self.size, self.pos, self.fpos = int(state["size"]), int(state["pos"]), int(state["fpos"])

@@ -1,0 +1,51 @@
+"""Smoke runs of the pixel backbones on CPU: DrQ-v2 on DMC pixels, DQN on Atari."""
+
+import csv
+
+import numpy as np
+import torch
+
+from otil.agents.drqv2 import random_shift
+from otil.data import PixelReplayBuffer
+from otil.train.run import rl
+
+
+def test_pixel_replay_rebuilds_the_served_stacks():
+    rng = np.random.default_rng(0)
+    T, k = 7, 3
+    frames = rng.integers(0, 255, size=(T + 1, 3, 4, 4), dtype=np.uint8)
+    pad = np.concatenate([frames[:1]] * (k - 1) + [frames])
+    stacks = np.stack([np.concatenate(pad[t : t + k]) for t in range(T + 1)])  # what the env serves
+    rb = PixelReplayBuffer(capacity=50, frame_shape=(3, 4, 4), action_shape=(1,), frame_stack=k, nstep=2, gamma=0.5)
+    rb.add_episode(obs=stacks[:-1], action=np.zeros((T, 1), np.float32), reward=np.ones(T, np.float32),
+                   next_obs=stacks[1:], terminated=True)
+    b = rb.sample(64, np.random.default_rng(1))
+    for i in range(64):
+        t = int(np.flatnonzero((stacks[:-1] == b.obs[i].numpy()).all(axis=(1, 2, 3)))[0])
+        h = min(2, T - t)
+        assert np.array_equal(b.next_obs[i].numpy(), stacks[t + h])
+        assert b.reward[i].item() == (1.5 if h == 2 else 1.0)
+    assert rb.frames.nbytes < 2 * 50 * 3 * 4 * 4  # one frame per transition (plus headroom), not stacks
+
+
+def test_random_shift_keeps_shape_and_moves_at_most_four_pixels():
+    x = torch.zeros(2, 3, 84, 84)
+    x[:, :, 40, 40] = 1.0
+    y = random_shift(x)
+    assert y.shape == x.shape
+    r, c = np.unravel_index(int(y[0, 0].argmax()), (84, 84))
+    assert abs(r - 40) <= 4 and abs(c - 40) <= 4
+
+
+def test_drqv2_pixels_smoke(tmp_path):
+    s = rl(env_id="dmc:cartpole_swingup", obs="pixels", out=str(tmp_path), frames=1200, hidden_dim=32,
+           seed_frames=600, eval_every=1200, eval_episodes=1, progress=False)
+    assert np.isfinite(s["final_eval_return"]) and s["last_metrics"]["critic_loss"] >= 0
+    assert [r["frame"] for r in csv.DictReader(open(tmp_path / "eval.csv"))] == ["0", "1200"]
+
+
+def test_dqn_atari_smoke(tmp_path):
+    # Breakout: random play ends a game in about 200 steps, so episodes reach replay quickly
+    s = rl(env_id="atari:Breakout", out=str(tmp_path), frames=4000, hidden_dim=32, seed_frames=1000,
+           eval_every=100_000, eval_episodes=1, progress=False)
+    assert s["frames"] == 4000 and "q_loss" in s["last_metrics"]
