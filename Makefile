@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 TORCH ?= torch==2.13.0
 
-.PHONY: setup quickstart test test-all bench clean
+.PHONY: setup quickstart test test-all bench demos clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -27,6 +27,14 @@ test-all: setup
 
 bench: setup
 	$(BIN)/python benchmarks/rewarder.py
+	$(BIN)/pip install -q stable-baselines3
+	$(BIN)/python benchmarks/throughput.py
+
+# Remake the shipped expert and demonstration set (about 30 min on 2 CPU cores).
+demos: setup
+	$(BIN)/otil rl --env dmc:cartpole_swingup --frames 200000 --hidden-dim 256 --seed 0 --out data/experts/cartpole_swingup --no-progress
+	rm -f data/experts/cartpole_swingup/checkpoint.pt data/experts/cartpole_swingup/train.csv
+	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out data/demos/cartpole_swingup.npz
 
 clean:
 	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache

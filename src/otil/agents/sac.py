@@ -112,9 +112,12 @@ class SAC:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_temperature), device=self.device, requires_grad=True)
         self.target_entropy = -float(action_dim)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr)
+        # fused Adam: one kernel per step instead of several per parameter (measurable at these small sizes)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr, fused=True)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr, fused=True)
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, step: int, eval_mode: bool) -> np.ndarray:
@@ -147,11 +150,13 @@ class SAC:
         self.critic_opt.step()
 
         a, logp = self.actor.sample(obs)
+        self.critic.requires_grad_(False)  # the actor step needs no critic weight gradients
         aq1, aq2 = self.critic(obs, a)
         actor_loss = (alpha * logp - torch.min(aq1, aq2)).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
+        self.critic.requires_grad_(True)
 
         alpha_loss = (self.log_alpha.exp() * (-logp.detach() - self.target_entropy)).mean()
         self.alpha_opt.zero_grad(set_to_none=True)
@@ -159,8 +164,7 @@ class SAC:
         self.alpha_opt.step()
 
         with torch.no_grad():
-            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
-                tp.lerp_(p, c.tau)
+            torch._foreach_lerp_(self._target_params, self._critic_params, c.tau)
         return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": float(alpha),
                 "q": float(q1.mean().detach()), "entropy": float(-logp.mean().detach())}
 
