@@ -58,6 +58,11 @@ def test_killed_run_resumes_with_the_same_frame_sequence_and_returns(tmp_path, r
         got, want = rows(os.path.join(run, name)), rows(os.path.join(ref, name))
         assert [r["frame"] for r in got] == [r["frame"] for r in want]  # no gap, no duplicate
         assert [float(r[key]) for r in got] == pytest.approx([float(r[key]) for r in want], abs=1e-6)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ev = EventAccumulator(os.path.join(run, "tb"))
+    ev.Reload()  # events written after the checkpoint were purged on resume
+    assert [e.step for e in ev.Scalars("eval/return")] == [int(r["frame"]) for r in rows(os.path.join(ref, "eval.csv"))]
 
 
 def test_resume_without_checkpoint_says_so(tmp_path):

@@ -40,6 +40,12 @@ def test_rl_smoke_run_writes_logs_and_is_reproducible(tmp_path):
     cfg = json.load(open(tmp_path / "a" / "config.json"))
     assert cfg["args"]["env_id"] == "dmc:cartpole_swingup" and cfg["agent_config"]["hidden_dim"] == 32
     assert (tmp_path / "a" / "agent.pt").exists()
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ev = EventAccumulator(str(tmp_path / "a" / "tb"))
+    ev.Reload()
+    assert [e.step for e in ev.Scalars("eval/return")] == [0, 1000, 2000]
+    assert [e.step for e in ev.Scalars("train/true_return")] == [1000, 2000]
 
 
 def test_expert_and_demos_commands(tmp_path):

@@ -12,7 +12,8 @@ log rows are in frames. Every ``eval_every`` frames the deterministic policy
 is scored on the true return over ``eval_episodes`` episodes of a separate
 environment (the agent never sees the true reward when imitating). Each
 evaluation appends a row to ``<out>/eval.csv``; each episode a row to
-``<out>/train.csv``.
+``<out>/train.csv``; both also go to TensorBoard under ``<out>/tb`` (x axis:
+frames).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from otil.data.replay import ReplayBuffer
@@ -134,6 +136,8 @@ def train(
         obs, _ = env.reset(seed=config.seed)
         eval_env.reset(seed=config.seed + 10_000)
     eval_log = CSVLog(eval_path, ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
+    # TensorBoard, x axis = frames; after a resume, events past the checkpoint are purged
+    tb = SummaryWriter(os.path.join(out, "tb"), purge_step=counters["step"] * repeat if resume else None)
     train_log = CSVLog(train_path, ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
     total_steps = config.frames // repeat
     step, episode = counters["step"], counters["episode"]
@@ -160,6 +164,7 @@ def train(
         wall = time.time() - t0
         eval_log.write({"frame": step * repeat, "step": step, "episode": episode, "eval_return": ret,
                         "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
+        tb.add_scalar("eval/return", ret, step * repeat)
         counters["eval_rows"] += 1
 
     bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True)
@@ -193,6 +198,12 @@ def train(
                              "imitation_return": float(rewards.sum()) if reward_fn else "", "length": len(true),
                              "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
             counters["train_rows"] += 1
+            tb.add_scalar("train/true_return", float(true.sum()), step * repeat)
+            tb.add_scalar("train/fps", step * repeat / max(wall, 1e-9), step * repeat)
+            if reward_fn is not None:
+                tb.add_scalar("train/imitation_return", float(rewards.sum()), step * repeat)
+            for k, v in metrics.items():
+                tb.add_scalar(f"agent/{k}", v, step * repeat)
             episode += 1
             ep = {k: [] for k in ep}
             if stop["signal"] is not None or step * repeat >= counters["next_ckpt"]:
@@ -213,6 +224,7 @@ def train(
         for sig, handler in old.items():
             signal.signal(sig, handler)
         bar.close()
+        tb.close()
         eval_log.close()
         train_log.close()
     wall = time.time() - t0
