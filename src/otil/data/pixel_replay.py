@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from otil.data.replay import Batch
+from otil.data.replay import Batch, nstep_targets
 
 
 class PixelReplayBuffer:
@@ -76,16 +76,7 @@ class PixelReplayBuffer:
 
     def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
         idx = rng.integers(0, self.size, size=batch_size)
-        h = np.minimum(self.nstep, self.steps_left[idx])
-        ret = np.zeros(batch_size, np.float32)
-        disc = np.ones(batch_size, np.float32)
-        for j in range(self.nstep):
-            live = j < h
-            jj = (idx + j) % self.capacity
-            ret += np.where(live, disc * self.reward[jj], 0.0).astype(np.float32)
-            disc = np.where(live, disc * self.gamma, disc).astype(np.float32)
-        last = (idx + h - 1) % self.capacity
-        disc = disc * (1.0 - self.terminated[last])
+        ret, disc, _, h = nstep_targets(idx, self.reward, self.terminated, self.steps_left, self.nstep, self.gamma)
         start, off = self.ep_start[idx], self.offset[idx]
         obs = self._stack(start, off)
         next_obs = self._stack(start, off + h)

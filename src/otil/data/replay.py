@@ -31,6 +31,27 @@ class Batch:
     next_obs: torch.Tensor
 
 
+def nstep_targets(
+    idx: np.ndarray, reward: np.ndarray, terminated: np.ndarray, steps_left: np.ndarray, nstep: int, gamma: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """n-step return, bootstrap discount, ring index of the last transition used, and its horizon h.
+
+    ``reward``, ``terminated`` and ``steps_left`` are ring arrays (one entry per
+    transition); the window stops at the episode's end.
+    """
+    capacity = len(reward)
+    h = np.minimum(nstep, steps_left[idx])
+    ret = np.zeros(len(idx), np.float32)
+    disc = np.ones(len(idx), np.float32)
+    for k in range(nstep):
+        live = k < h
+        j = (idx + k) % capacity
+        ret += np.where(live, disc * reward[j], 0.0).astype(np.float32)
+        disc = np.where(live, disc * gamma, disc).astype(np.float32)
+    last = (idx + h - 1) % capacity
+    return ret, disc * (1.0 - terminated[last]), last, h
+
+
 class ReplayBuffer:
     """Ring buffer of transitions; see the module doc."""
 
@@ -71,16 +92,7 @@ class ReplayBuffer:
         # The window t..t+h-1 was inserted after t, and the ring overwrites in
         # insertion order, so while t is stored its whole window is too.
         idx = rng.integers(0, self.size, size=batch_size)
-        h = np.minimum(self.nstep, self.steps_left[idx])
-        ret = np.zeros(batch_size, np.float32)
-        disc = np.ones(batch_size, np.float32)
-        for k in range(self.nstep):
-            live = k < h
-            j = (idx + k) % self.capacity
-            ret += np.where(live, disc * self.reward[j], 0.0).astype(np.float32)
-            disc = np.where(live, disc * self.gamma, disc).astype(np.float32)
-        last = (idx + h - 1) % self.capacity
-        disc = disc * (1.0 - self.terminated[last])
+        ret, disc, last, _ = nstep_targets(idx, self.reward, self.terminated, self.steps_left, self.nstep, self.gamma)
         t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
         return Batch(obs=t(self.obs[idx]), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(self.next_obs[last]))
 
