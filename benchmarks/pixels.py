@@ -16,7 +16,6 @@ import os
 import sys
 import time
 
-import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
@@ -24,37 +23,20 @@ from otil.agents import DrQv2, DrQv2Config  # noqa: E402
 from otil.data import PixelReplayBuffer  # noqa: E402
 from otil.envs import make  # noqa: E402
 
+from _loop import timed_loop  # noqa: E402
+
 
 def measure(config: DrQv2Config, seed_steps: int, steps: int) -> tuple[float, float, float]:
     env = make("dmc:cartpole_swingup", obs="pixels", seed=0)
     agent = DrQv2(obs_shape=(9, 84, 84), action_dim=1, config=config, action_repeat=2, seed=0)
     rb = PixelReplayBuffer(capacity=seed_steps + steps + 10, frame_shape=(3, 84, 84), action_shape=(1,))
-    obs, _ = env.reset(seed=0)
-    ep: dict[str, list] = {"obs": [], "action": [], "reward": [], "next_obs": []}
-    t_env = 0.0
-    t0 = 0.0
-    for step in range(1, seed_steps + steps + 1):
-        if step == seed_steps + 1:
-            t0, t_env = time.perf_counter(), 0.0
-        a = agent.act(obs, step, eval_mode=False)
-        te = time.perf_counter()
-        nobs, r, term, trunc, _ = env.step(a)
-        t_env += time.perf_counter() - te
-        for k, v in (("obs", obs), ("action", a), ("reward", r), ("next_obs", nobs)):
-            ep[k].append(v)
-        obs = nobs
-        agent.update(rb, step)
-        if term or trunc:
-            rb.add_episode(obs=np.asarray(ep["obs"]), action=np.asarray(ep["action"]), reward=np.asarray(ep["reward"], np.float32),
-                           next_obs=np.asarray(ep["next_obs"]), terminated=bool(term))
-            ep = {k: [] for k in ep}
-            obs, _ = env.reset()
-    wall = time.perf_counter() - t0
+    fps, env_share = timed_loop(env, agent, rb, seed_steps, steps)
+    wall = 2 * steps / fps
     tr = time.perf_counter()
     for _ in range(50):
         env.render()
     render = (time.perf_counter() - tr) / 50 * steps
-    return 2 * steps / wall, t_env / wall, render / wall
+    return fps, env_share, render / wall
 
 
 def main() -> None:

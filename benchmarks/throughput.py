@@ -21,7 +21,6 @@ import sys
 import time
 from datetime import date
 
-import numpy as np
 import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
@@ -29,6 +28,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from otil.agents import SAC, SACConfig  # noqa: E402
 from otil.data import ReplayBuffer  # noqa: E402
 from otil.envs import make  # noqa: E402
+
+from _loop import timed_loop  # noqa: E402
 
 ENV = "dmc:cartpole_swingup"
 
@@ -39,28 +40,7 @@ def otil_fps(hidden: int, seed_steps: int, steps: int) -> tuple[float, float]:
     cfg = SACConfig(hidden_dim=hidden, seed_frames=2 * seed_steps)
     agent = SAC(obs_dim=5, action_dim=1, config=cfg, action_repeat=2, seed=0)
     rb = ReplayBuffer(capacity=seed_steps + steps + 10, obs_shape=(5,), action_shape=(1,))
-    obs, _ = env.reset(seed=0)
-    ep: dict[str, list] = {"obs": [], "action": [], "reward": [], "next_obs": []}
-    t_env = 0.0
-    t0 = None
-    for step in range(1, seed_steps + steps + 1):
-        if step == seed_steps + 1:
-            t0, t_env = time.perf_counter(), 0.0
-        a = agent.act(obs, step, eval_mode=False)
-        te = time.perf_counter()
-        nobs, r, term, trunc, _ = env.step(a)
-        t_env += time.perf_counter() - te
-        for k, v in (("obs", obs), ("action", a), ("reward", r), ("next_obs", nobs)):
-            ep[k].append(v)
-        obs = nobs
-        agent.update(rb, step)
-        if term or trunc:
-            rb.add_episode(obs=np.asarray(ep["obs"]), action=np.asarray(ep["action"]), reward=np.asarray(ep["reward"], np.float32),
-                           next_obs=np.asarray(ep["next_obs"]), terminated=bool(term))
-            ep = {k: [] for k in ep}
-            obs, _ = env.reset()
-    wall = time.perf_counter() - t0
-    return 2 * steps / wall, t_env / wall
+    return timed_loop(env, agent, rb, seed_steps, steps)
 
 
 def sb3_fps(hidden: int, seed_steps: int, steps: int) -> float:
