@@ -1,9 +1,10 @@
 """The ``otil`` command line. Subcommands are thin: parse, call a library function.
 
-Today: ``otil rewards-demo`` (the OT rewarders on a built-in toy task),
-``otil presets`` (Table 1 as the rewarders resolve it) and ``otil rl`` (SAC on
-the true reward). Imitation, experts, demonstrations, sweeps and reports come
-with the next issues.
+``otil quickstart`` (the main job: imitation on the shipped demos),
+``otil train`` (imitation, any method and override), ``otil eval``,
+``otil report``, ``otil rl`` / ``otil expert`` / ``otil demos`` (experts and
+their demonstrations), ``otil rewards-demo`` and ``otil presets`` (the
+rewarders on a toy task, and Table 1 as resolved).
 """
 
 from __future__ import annotations
@@ -114,6 +115,110 @@ def _demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _value(text: str) -> object:
+    """'3' -> 3, '1e-4' -> 1e-4, 'true' -> True, anything else stays a string."""
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
+
+
+#: rewarder overrides as flags: flag -> make_rewarder name
+REWARD_FLAGS = {
+    "preprocessor": ("preprocessor", str, "f_phi: identity, expert_standardize, agent_standardize, discriminator, "
+                     "target_encoder, encoder, random_encoder (Fig. 8, 9)"),
+    "cost": ("cost", str, "cosine, euclidean, sqeuclidean (Fig. 7)"),
+    "solver": ("solver", str, "sinkhorn, emd, greedy, gw, gdtw, soft_dtw, dtw, identity (Fig. 10)"),
+    "squash": ("squash", str, "linear or exp (Fig. 12)"),
+    "aggregate": ("aggregate", str, "mean, argmax, topk, concat"),
+    "top-k": ("top_k", int, "K of the top-K aggregate (Fig. 11; default 3 states, 1 pixels/Atari)"),
+    "scale": ("scale", float, "reward scale alpha (default 10 states, 200 pixels, 1000 Atari)"),
+    "beta": ("beta", float, "beta of the exp squashing (PWIL: 5)"),
+    "eps": ("eps", float, "entropic regularisation / soft-DTW temperature"),
+    "num-demos": ("num_demos", int, "use only the first N demos"),
+    "sync-every": ("update_every", int, "P: episodes between target-encoder syncs / agent-statistics refreshes"),
+    "subsample": ("subsample", int, "concat aggregate: keep every k-th demo step"),
+    "max-iter": ("max_iter", int, "solver iteration cap"),
+    "tol": ("tol", float, "solver tolerance (sinkhorn: marginal error)"),
+}
+
+
+def _train(args: argparse.Namespace) -> int:
+    from otil.train.imitate import imitate, resume_imitate
+
+    if args.resume:
+        summary = resume_imitate(args.resume, progress=not args.no_progress)
+        args.out = args.resume
+    else:
+        missing = [f"--{k}" for k in ("env", "demos", "out") if not getattr(args, k)]
+        if missing:
+            raise SystemExit(f"otil train: {', '.join(missing)} required (or --resume RUN_DIR)")
+        agent = {k: v for k, v in (("hidden_dim", args.hidden_dim), ("lr", args.lr), ("batch_size", args.batch_size),
+                                   ("seed_frames", args.seed_frames)) if v is not None}
+        for kv in args.agent or []:
+            key, sep, val = kv.partition("=")
+            if not sep:
+                raise SystemExit(f"otil train: --agent takes KEY=VALUE, got {kv!r}")
+            agent[key.replace("-", "_")] = _value(val)
+        reward = {name: getattr(args, flag.replace("-", "_")) for flag, (name, _, _) in REWARD_FLAGS.items()
+                  if getattr(args, flag.replace("-", "_")) is not None}
+        summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
+                          frames=args.frames, seed=args.seed, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                          device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
+                          video=args.video, agent_overrides=agent, reward_overrides=reward)
+    if summary.get("interrupted"):
+        print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
+        return 130
+    _print_result(summary, args.out)
+    return 0
+
+
+def _print_result(summary: dict, out: str) -> None:
+    ret, expert = summary["final_eval_return"], summary.get("expert_return")
+    line = f"true return {ret:.1f}"
+    if expert:
+        line += f"  |  expert {expert:.1f}  |  {100 * ret / expert:.0f}% of expert"
+    print(f"{line}  ({summary['frames']} frames, {summary['fps']:.0f} frames/s)\nrun directory: {out}")
+    split = summary.get("time_split")
+    if split:
+        print("wall time: " + ", ".join(f"{k} {100 * split[f'{k}_share']:.1f}%"
+                                        for k in ("env", "act", "update", "rewarder", "eval", "other")))
+
+
+def _quickstart(args: argparse.Namespace) -> int:
+    from otil.train.quickstart import quickstart
+
+    res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=not args.no_progress)
+    if res.get("interrupted"):
+        print(f"stopped; continue with: otil train --resume {args.out}")
+        return 130
+    _print_result(res, args.out)
+    print(f"learning curve: {res['plot']}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from otil.train.run import evaluate_run
+
+    res = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, video=args.video, device=args.device)
+    line = f"{res['env_id']}: true return {res['mean_return']:.1f} ± {res['std_return']:.1f} over {res['episodes']} episodes"
+    if "expert_return" in res:
+        line += f"  (expert {res['expert_return']:.1f}: {100 * res['normalized_return']:.0f}%)"
+    print(line + (f"\nvideo: {res['video']}" if res["video"] else ""))
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from otil.experiments.report import report
+
+    res = report(args.runs, args.out)
+    print(res["table"])
+    print(f"\n{res['runs']} runs; wrote " + ", ".join(res["files"]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="otil",
@@ -166,6 +271,67 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--pixels", action="store_true", help="also record the 84x84 frames, for pixel-based imitation")
     dm.add_argument("--no-progress", action="store_true", help="no progress bar")
     dm.set_defaults(func=_demos)
+    tr = sub.add_parser(
+        "train", help="imitation from observations: otil, pwil, sil, gwil, gdtw or dac (Algorithm 1)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Train an agent to imitate demonstrations from their observations only (Algorithm 1). The "
+        "backbone follows the observations: SAC (DMC states), DrQ-v2 (DMC pixels), DQN (Atari). Defaults per "
+        "setting follow Table 2 (reward scale 10 / 200 / 1000, top-K 3 / 1 / 1). Any rewarder choice of Table 1 "
+        "is one flag, so each ablation of Figures 7-12 is one command.",
+        epilog="examples:\n"
+        "  otil train --env dmc:cartpole_swingup --demos data/demos/cartpole_swingup.npz --out runs/otil\n"
+        "  otil train ... --method pwil                    # a baseline on the same backbone\n"
+        "  otil train ... --cost euclidean                 # Figure 7's ablation\n"
+        "  otil train ... --obs pixels --hidden-dim 256    # DrQ-v2 from pixels (CPU-sized)\n"
+        "  otil train --resume runs/otil                   # continue after a stop")
+    tr.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
+    tr.add_argument("--demos", help="demonstration set (.npz from 'otil demos')")
+    tr.add_argument("--method", default="otil", help="otil (default), pwil, sil, gwil, gdtw or dac")
+    tr.add_argument("--obs", choices=["states", "pixels"], default=None, help="observations (default: states; Atari: pixels)")
+    tr.add_argument("--frames", type=int, default=100_000, help="environment frames (default 100000)")
+    tr.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    tr.add_argument("--out", help="run directory")
+    tr.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
+    tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
+    tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
+    tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
+    tr.add_argument("--video", action="store_true", help="write an mp4 of the first episode of each evaluation")
+    tr.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ag = tr.add_argument_group("backbone (defaults: the paper's Table 2)")
+    ag.add_argument("--hidden-dim", type=int, help="MLP width (paper 1024; 256 is the CPU preset)")
+    ag.add_argument("--lr", type=float, help="learning rate (paper 1e-4)")
+    ag.add_argument("--batch-size", type=int, help="mini-batch size (paper 256)")
+    ag.add_argument("--seed-frames", type=int, help="random-action frames before learning (paper 12000)")
+    ag.add_argument("--agent", action="append", metavar="KEY=VALUE", help="any other backbone setting, e.g. tau=0.005")
+    rw = tr.add_argument_group("rewarder overrides (Table 1; default: the method's preset)")
+    for flag, (_, typ, help_) in REWARD_FLAGS.items():
+        rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)
+    tr.set_defaults(func=_train)
+    qs = sub.add_parser("quickstart", help="the main job: imitate the shipped cartpole_swingup demos on CPU (~7 min)",
+                        description="Train otil from observations only on dmc:cartpole_swingup with the shipped "
+                        "demonstrations and CPU-sized settings, then print the agent's true return next to the "
+                        "expert's and write a learning-curve PNG into the run directory.")
+    qs.add_argument("--out", default="runs/quickstart", help="run directory (default runs/quickstart)")
+    qs.add_argument("--frames", type=int, default=None, help="frames (default: the quickstart budget)")
+    qs.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    qs.add_argument("--no-progress", action="store_true", help="no progress bar")
+    qs.set_defaults(func=_quickstart)
+    ev = sub.add_parser("eval", help="score a saved agent on the true return (and write a video)",
+                        description="Roll out the deterministic policy of a finished run on the true return.")
+    ev.add_argument("--run", required=True, help="run directory (from otil train or otil rl)")
+    ev.add_argument("--episodes", type=int, default=10, help="episodes (default 10)")
+    ev.add_argument("--seed", type=int, default=20_000, help="seed of the evaluation environment (default 20000)")
+    ev.add_argument("--video", metavar="MP4", help="write the first episode to this mp4 file")
+    ev.add_argument("--device", default="cpu", help="torch device")
+    ev.set_defaults(func=_eval)
+    rp = sub.add_parser("report", help="learning curves and expert-normalised returns of runs",
+                        description="Group runs by task and method and draw learning curves (mean, 90%% confidence "
+                        "band across seeds; Figures 4-6), expert-normalised final returns (Figures 7-12), and a "
+                        "Markdown table with frames to 90%% of the expert.")
+    rp.add_argument("--runs", nargs="+", required=True, help="run directories, or directories holding runs")
+    rp.add_argument("--out", default="report", help="output directory (default ./report)")
+    rp.set_defaults(func=_report)
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)
@@ -180,7 +346,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if getattr(args, "T", 2) < 2:
         parser.error("--T must be >= 2")
-    return int(args.func(args))
+    from otil.data.demos import DemoError
+    from otil.envs import EnvError
+    from otil.ot import OTInputError
+    from otil.rewards import RewarderInputError
+
+    try:
+        return int(args.func(args))
+    except (DemoError, EnvError, OTInputError, RewarderInputError, FileNotFoundError, ValueError) as exc:
+        print(f"otil {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

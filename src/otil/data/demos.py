@@ -4,7 +4,9 @@ A demo set is one ``.npz`` file (NumPy's zip of arrays, zlib-compressed,
 lossless: pixels stay uint8, never JPEG). For demo i it holds:
 
 - ``states_i``  (T_i + 1, d) float32: o_0 .. o_T, first and last kept
-- ``pixels_i``  (T_i + 1, 3, H, W) uint8: single frames, when recorded
+  (absent for pixel-only environments: Atari)
+- ``pixels_i``  (T_i + 1, C, H, W) uint8: single frames, when recorded
+  (C = 3 RGB for DMC, 1 grey for Atari)
 - ``actions_i`` (T_i, k): a_0 .. a_{T-1}
 - ``rewards_i`` (T_i,) float32: the true rewards
 
@@ -61,36 +63,44 @@ def save_demos(
     path: str,
     *,
     env_id: str,
-    states: list[np.ndarray],
+    states: list[np.ndarray] | None,
     actions: list[np.ndarray],
     rewards: list[np.ndarray],
     pixels: list[np.ndarray] | None = None,
     action_space: dict[str, Any] | None = None,
     made_by: dict[str, Any] | None = None,
+    action_repeat: int | None = None,
 ) -> None:
-    """Write a demo set (see the module doc); validates before writing."""
-    n = len(states)
+    """Write a demo set (see the module doc); validates before writing.
+
+    ``states`` may be None for pixel-only environments (Atari), whose frames are grey (1, H, W).
+    """
+    if states is None and pixels is None:
+        raise DemoError("a demo set needs states, pixels or both")
+    n = len(rewards)
     if n == 0:
         raise DemoError("no demonstrations to save")
-    if not (len(actions) == len(rewards) == n) or (pixels is not None and len(pixels) != n):
+    if len(actions) != n or (states is not None and len(states) != n) or (pixels is not None and len(pixels) != n):
         raise DemoError("states, actions, rewards (and pixels) must hold the same number of demos")
     arrays: dict[str, np.ndarray] = {}
     for i in range(n):
-        s = np.asarray(states[i], np.float32)
+        s = None if states is None else np.asarray(states[i], np.float32)
         a, r = np.asarray(actions[i]), np.asarray(rewards[i], np.float32)
         _check_demo(i, s, a, r, None if pixels is None else np.asarray(pixels[i]))
-        arrays[f"states_{i}"], arrays[f"actions_{i}"], arrays[f"rewards_{i}"] = s, a, r
+        arrays[f"actions_{i}"], arrays[f"rewards_{i}"] = a, r
+        if s is not None:
+            arrays[f"states_{i}"] = s
         if pixels is not None:
             arrays[f"pixels_{i}"] = np.asarray(pixels[i], np.uint8)
-    kinds = ["states"] + (["pixels"] if pixels is not None else [])
+    kinds = (["states"] if states is not None else []) + (["pixels"] if pixels is not None else [])
     meta = {
         "format": "otil-demos",
         "format_version": FORMAT_VERSION,
         "env_id": env_id,
         "kinds": kinds,
-        "shapes": {"states": list(arrays["states_0"].shape[1:]),
-                   **({"pixels": list(arrays["pixels_0"].shape[1:])} if pixels is not None else {})},
+        "shapes": {k: list(arrays[f"{k}_0"].shape[1:]) for k in kinds},
         "action_space": action_space or {"shape": list(np.asarray(actions[0]).shape[1:]), "dtype": str(np.asarray(actions[0]).dtype)},
+        "action_repeat": action_repeat,
         "num_demos": n,
         "lengths": [int(len(r)) for r in rewards],
         "returns": [float(np.sum(r)) for r in rewards],
@@ -103,32 +113,44 @@ def save_demos(
     os.replace(tmp, path)
 
 
-def _check_demo(i: int, s: np.ndarray, a: np.ndarray, r: np.ndarray, p: np.ndarray | None) -> None:
+def _check_demo(i: int, s: np.ndarray | None, a: np.ndarray, r: np.ndarray, p: np.ndarray | None) -> None:
     T = len(r)
     if T == 0:
         raise DemoError(f"demo {i} is empty (0 steps)")
-    if s.ndim != 2 or len(s) != T + 1:
+    if s is not None and (s.ndim != 2 or len(s) != T + 1):
         raise DemoError(f"demo {i}: states must have shape (T + 1, d) = ({T + 1}, d) for {T} rewards, got {s.shape}")
     if len(a) != T:
         raise DemoError(f"demo {i}: {len(a)} actions for {T} rewards")
     for name, x in (("states", s), ("actions", a), ("rewards", r)):
-        if np.issubdtype(x.dtype, np.floating) and not np.isfinite(x).all():
+        if x is not None and np.issubdtype(x.dtype, np.floating) and not np.isfinite(x).all():
             raise DemoError(f"demo {i}: {name} contain NaN or inf")
     if p is not None:
-        if p.dtype != np.uint8 or p.ndim != 4 or len(p) != T + 1 or p.shape[1] != 3:
-            raise DemoError(f"demo {i}: pixels must be uint8 (T + 1, 3, H, W) = ({T + 1}, 3, H, W), got {p.dtype} {p.shape}")
+        if p.dtype != np.uint8 or p.ndim != 4 or len(p) != T + 1 or p.shape[1] not in (1, 3):
+            raise DemoError(f"demo {i}: pixels must be uint8 (T + 1, C, H, W) = ({T + 1}, 3 or 1, H, W), got {p.dtype} {p.shape}")
 
 
 def _stack(frames: np.ndarray, stack: int) -> np.ndarray:
-    """(T, 3, H, W) frames -> (T, 3 * stack, H, W), the first frame repeated (as DMCEnv serves them)."""
+    """(T, C, H, W) frames -> (T, C * stack, H, W), the first frame repeated (as the environments serve them)."""
     padded = np.concatenate([np.repeat(frames[:1], stack - 1, axis=0), frames], axis=0)
     return np.concatenate([padded[k : k + len(frames)] for k in range(stack)], axis=1)
 
 
-def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, frame_stack: int = 3) -> DemoSet:
-    """Load and validate a demo set; ``env_id``, when given, must match the file's."""
+def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, frame_stack: int | None = None,
+               stride: int = 1) -> DemoSet:
+    """Load and validate a demo set; ``env_id``, when given, must match the file's.
+
+    ``frame_stack``: frames per pixel observation (None: 4 for Atari, 3 for DMC, as the environments serve them).
+
+    ``stride`` keeps every stride-th observation (o_0, o_s, o_2s, ...): the demo
+    as an agent with ``stride`` times the recorded action repeat would observe
+    it (pixel stacks are rebuilt from the kept frames). Rewards are summed over
+    each stride; actions keep the first of each stride (observation-only
+    imitation does not use them).
+    """
     if obs not in KINDS:
         raise DemoError(f"obs must be one of {', '.join(KINDS)}, got {obs!r}")
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise DemoError(f"stride must be an integer >= 1, got {stride!r}")
     if not os.path.exists(path):
         raise DemoError(f"demonstration file not found: {path} (make one with 'otil demos')")
     try:
@@ -148,19 +170,27 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
         raise DemoError(f"{path} has no {obs} (it recorded {', '.join(meta['kinds'])}); "
                         f"remake it with 'otil demos{' --pixels' if obs == 'pixels' else ''}'")
     n = int(meta["num_demos"])
+    if frame_stack is None:
+        frame_stack = 4 if str(meta["env_id"]).startswith("atari:") else 3
     observations, actions, rewards = [], [], []
     for i in range(n):
-        missing = [k for k in (f"states_{i}", f"actions_{i}", f"rewards_{i}") + ((f"pixels_{i}",) if obs == "pixels" else ())
-                   if k not in files]
+        missing = [k for k in (f"actions_{i}", f"rewards_{i}", f"{obs}_{i}") if k not in files]
         if missing:
             raise DemoError(f"{path}: demo {i} is missing {', '.join(missing)}")
-        s, a, r = data[f"states_{i}"], data[f"actions_{i}"], data[f"rewards_{i}"]
+        s = data[f"states_{i}"] if "states" in meta["kinds"] else None
+        a, r = data[f"actions_{i}"], data[f"rewards_{i}"]
         p = data[f"pixels_{i}"] if obs == "pixels" else None
         _check_demo(i, s, a, r, p)
-        if list(s.shape[1:]) != meta["shapes"]["states"]:
+        if s is not None and list(s.shape[1:]) != meta["shapes"]["states"]:
             raise DemoError(f"demo {i}: states have per-step shape {list(s.shape[1:])}, meta says {meta['shapes']['states']}")
         if len(r) != meta["lengths"][i]:
             raise DemoError(f"demo {i}: {len(r)} steps, meta says {meta['lengths'][i]}")
+        if p is not None and list(p.shape[1:]) != meta["shapes"]["pixels"]:
+            raise DemoError(f"demo {i}: pixels have per-step shape {list(p.shape[1:])}, meta says {meta['shapes']['pixels']}")
+        if stride > 1:
+            keep = np.arange(0, len(r) + 1, stride)
+            s, p, a = (None if s is None else s[keep]), (None if p is None else p[keep]), a[keep[:-1]]
+            r = np.add.reduceat(r, keep[:-1]).astype(np.float32)
         observations.append(s if p is None else _stack(p, frame_stack))
         actions.append(a)
         rewards.append(r)

@@ -34,7 +34,9 @@ class _RecordPixels(gym.Wrapper):
         return obs, r, term, trunc, {**info, "pixels": np.asarray(obs)}
 
 
-def make_atari(*, name: str, obs: str = "pixels", seed: int = 0, frame_stack: int = 4, noop_max: int = 30) -> gym.Env:
+def make_atari(*, name: str, obs: str = "pixels", seed: int = 0, frame_stack: int = 4, noop_max: int = 30,
+               max_episode_frames: int = 108_000) -> gym.Env:
+    """``max_episode_frames``: the game is cut after this many emulator frames (ALE's default 108000, 30 min)."""
     import ale_py
     from ale_py.roms import get_all_rom_ids
 
@@ -44,7 +46,8 @@ def make_atari(*, name: str, obs: str = "pixels", seed: int = 0, frame_stack: in
         valid = ", ".join(sorted("".join(p.capitalize() for p in r.split("_")) for r in get_all_rom_ids()))
         raise EnvError(f"unknown Atari game {name!r}; valid: {valid}")
     gym.register_envs(ale_py)
-    env = gym.make(f"ALE/{name}-v5", frameskip=1, repeat_action_probability=0.0, full_action_space=False)
+    env = gym.make(f"ALE/{name}-v5", frameskip=1, repeat_action_probability=0.0, full_action_space=False,
+                   max_num_frames_per_episode=max_episode_frames)
     env = gym.wrappers.AtariPreprocessing(env, noop_max=noop_max, frame_skip=4, screen_size=84, grayscale_obs=True, scale_obs=False)
     env = gym.wrappers.FrameStackObservation(env, stack_size=frame_stack)
     env = _RecordPixels(env)

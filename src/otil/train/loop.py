@@ -5,7 +5,7 @@
             r_1..T = reward_fn(next observations)   # imitation; true rewards when None
             add the relabelled episode to replay
         a_t ~ pi(.|o_t); o_{t+1} = env.step(a_t)
-        agent.update(replay, step)
+        agent.update(replay, step); reward_fn.update_step(replay, step)   # adversarial rewarders
 
 Frames are counted as steps x action repeat (DrQ-v2's convention); budgets and
 log rows are in frames. Every ``eval_every`` frames the deterministic policy
@@ -13,7 +13,14 @@ is scored on the true return over ``eval_episodes`` episodes of a separate
 environment (the agent never sees the true reward when imitating). Each
 evaluation appends a row to ``<out>/eval.csv``; each episode a row to
 ``<out>/train.csv``; both also go to TensorBoard under ``<out>/tb`` (x axis:
-frames).
+frames). ``summary.json`` holds the final return and the split of wall
+time between acting, environment steps, agent updates, the rewarder (rewards
+at episode ends and its own training) and evaluation.
+
+The reward function is any callable ``next_obs (T, ...) -> (T,)``; when it
+has ``update_step(replay, step) -> metrics`` (DAC's discriminator) the loop
+calls it after every agent update, and ``state_dict`` / ``load_state_dict``
+put it into checkpoints.
 """
 
 from __future__ import annotations
@@ -33,8 +40,10 @@ from tqdm import tqdm
 
 from otil.data.replay import ReplayBuffer
 from otil.train import checkpoint as ckpt
+from otil.train.video import write_video
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
+TIME_KEYS = ("act", "env", "update", "rewarder", "eval")
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,8 @@ class LoopConfig:
     """seeds the environments and numpy"""
     checkpoint_every: int = 50_000
     """frames between checkpoints (written at the next episode end)"""
+    video: bool = False
+    """write the first episode of each evaluation to <out>/videos/eval_<frame>.mp4"""
 
 
 class CSVLog:
@@ -72,18 +83,41 @@ class CSVLog:
         self._f.close()
 
 
-def evaluate(env: Any, agent: Any, episodes: int, step: int) -> float:
-    """Mean true return of the deterministic policy over ``episodes`` episodes."""
+def _frame(env: Any, obs: np.ndarray) -> np.ndarray:
+    """The environment's rendering, or the newest frame of a pixel observation (Atari's grey 84 x 84)."""
+    img = env.render() if getattr(env, "render_mode", None) == "rgb_array" else None
+    return np.asarray(img) if img is not None else np.asarray(obs)[-1]
+
+
+def evaluate(env: Any, agent: Any, episodes: int, step: int, *, video: str | None = None) -> float:
+    """Mean true return of the deterministic policy over ``episodes`` episodes.
+
+    ``video``: write the first episode's rendered frames to this mp4 path.
+    """
     returns = []
-    for _ in range(episodes):
+    for i in range(episodes):
         obs, _ = env.reset()
+        frames = [_frame(env, obs)] if video and i == 0 else None
         done, total = False, 0.0
         while not done:
             obs, r, term, trunc, _ = env.step(agent.act(obs, step, eval_mode=True))
             total += float(r)
             done = term or trunc
+            if frames is not None:
+                frames.append(_frame(env, obs))
         returns.append(total)
+        if frames is not None and video is not None:
+            write_video(video, frames, fps=30)
     return float(np.mean(returns))
+
+
+def time_split(times: dict[str, float], wall: float) -> dict[str, float]:
+    """Seconds per part of the loop, their shares of wall time, and the rest ("other": logging, replay inserts)."""
+    out = {f"{k}_s": float(v) for k, v in times.items()}
+    out["other_s"] = max(wall - sum(times.values()), 0.0)
+    for k in (*times, "other"):
+        out[f"{k}_share"] = out[f"{k}_s"] / max(wall, 1e-9)
+    return out
 
 
 def train(
@@ -110,7 +144,7 @@ def train(
     eval_path, train_path = os.path.join(out, "eval.csv"), os.path.join(out, "train.csv")
     ckpt_path = os.path.join(out, ckpt.CHECKPOINT)
     counters = {"step": 0, "episode": 0, "next_eval": 0, "next_ckpt": config.checkpoint_every, "wall": 0.0,
-                "eval_rows": 0, "train_rows": 0, "last_eval": None}
+                "eval_rows": 0, "train_rows": 0, "last_eval": None, "times": dict.fromkeys(TIME_KEYS, 0.0)}
     if resume:
         if not os.path.exists(ckpt_path):
             raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
@@ -143,6 +177,9 @@ def train(
     step, episode = counters["step"], counters["episode"]
     t0 = time.time() - counters["wall"]
     last_eval = counters["last_eval"]
+    times = counters.setdefault("times", dict.fromkeys(TIME_KEYS, 0.0))
+    clock = time.perf_counter
+    update_step = getattr(reward_fn, "update_step", None)
     ep: dict[str, list] = {"obs": [], "action": [], "reward": [], "next_obs": []}
     stop = {"signal": None}
 
@@ -160,6 +197,13 @@ def train(
             "eval_env_rng": ckpt.env_rng_state(eval_env), "counters": dict(counters),
         }, ckpt_path)
 
+    def run_eval() -> float:
+        t = clock()
+        video = os.path.join(out, "videos", f"eval_{step * repeat:08d}.mp4") if config.video else None
+        ret = evaluate(eval_env, agent, config.eval_episodes, step, video=video)
+        times["eval"] += clock() - t
+        return ret
+
     def log_eval(ret: float) -> None:
         wall = time.time() - t0
         eval_log.write({"frame": step * repeat, "step": step, "episode": episode, "eval_return": ret,
@@ -172,16 +216,26 @@ def train(
     try:
         while step < total_steps:
             if step * repeat >= counters["next_eval"]:
-                last_eval = evaluate(eval_env, agent, config.eval_episodes, step)
+                last_eval = run_eval()
                 log_eval(last_eval)
                 counters["next_eval"] += config.eval_every
+            t = clock()
             action = agent.act(obs, step, eval_mode=False)
+            t1 = clock()
             next_obs, r, term, trunc, _ = env.step(action)
+            t2 = clock()
+            times["act"] += t1 - t
+            times["env"] += t2 - t1
             for k, v in (("obs", obs), ("action", action), ("reward", r), ("next_obs", next_obs)):
                 ep[k].append(v)
             obs = next_obs
             step += 1
             metrics = agent.update(replay, step) or metrics
+            t3 = clock()
+            times["update"] += t3 - t2
+            if update_step is not None:
+                metrics = {**metrics, **update_step(replay, step)}
+                times["rewarder"] += clock() - t3
             bar.update(repeat)
             if step % 100 == 0:
                 bar.set_postfix(fps=f"{step * repeat / max(time.time() - t0, 1e-9):.0f}",
@@ -190,7 +244,9 @@ def train(
                 continue
             next_seq = np.asarray(ep["next_obs"])
             true = np.asarray(ep["reward"], np.float32)
+            t = clock()
             rewards = true if reward_fn is None else np.asarray(reward_fn(next_seq), np.float32)
+            times["rewarder"] += clock() - t
             replay.add_episode(obs=np.asarray(ep["obs"]), action=np.asarray(ep["action"]), reward=rewards,
                                next_obs=next_seq, terminated=bool(term))
             wall = time.time() - t0
@@ -216,7 +272,7 @@ def train(
         interrupted = stop["signal"] is not None
         final = None
         if not interrupted:
-            final = evaluate(eval_env, agent, config.eval_episodes, step)
+            final = run_eval()
             log_eval(final)
             counters["done"] = True
             save()
@@ -229,7 +285,8 @@ def train(
         train_log.close()
     wall = time.time() - t0
     summary = {"final_eval_return": final, "frames": step * repeat, "episodes": episode, "wall_time": wall,
-               "fps": step * repeat / max(wall, 1e-9), "interrupted": interrupted, "last_metrics": metrics}
+               "fps": step * repeat / max(wall, 1e-9), "interrupted": interrupted, "last_metrics": metrics,
+               "time_split": time_split(times, wall)}
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     return summary

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from typing import Any
 
 import numpy as np
@@ -17,36 +17,48 @@ from otil.envs import make
 from otil.train.loop import LoopConfig, train
 
 
+def _agent_config(cls: type, overrides: dict[str, Any]) -> Any:
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} setting(s) {', '.join(unknown)}; valid: {', '.join(valid)}")
+    return cls(**overrides)
+
+
 def build(
-    *, env_id: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None, seed_frames: int | None,
-    device: str,
+    *, env_id: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None = None,
+    seed_frames: int | None = None, device: str = "cpu", agent_overrides: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[Any, Any, Any, Any, str, Any]:
     """Environment pair, backbone and replay for an observation type (Section 4's pairing).
 
     States with a continuous action space: SAC. Pixels with continuous actions
     (DMC): DrQ-v2 with a frame-once replay, n-step 3, buffer 150000. Discrete
     actions (Atari): DQN, n-step 3, buffer 1M. Returns
-    (env, eval_env, agent, replay, agent name, agent config).
+    (env, eval_env, agent, replay, agent name, agent config). ``agent_overrides``
+    sets any field of the backbone's config (e.g. ``{"lr": 3e-4}``); ``env_kwargs``
+    go to :func:`otil.envs.make` (e.g. ``{"action_repeat": 8}``).
     """
-    env = make(env_id, obs=obs, seed=seed)
-    eval_env = make(env_id, obs=obs, seed=seed + 10_000)
+    env = make(env_id, obs=obs, seed=seed, **(env_kwargs or {}))
+    eval_env = make(env_id, obs=obs, seed=seed + 10_000, **(env_kwargs or {}))
     repeat = int(getattr(env, "action_repeat", 1))
     overrides = {k: v for k, v in (("hidden_dim", hidden_dim), ("seed_frames", seed_frames)) if v is not None}
+    overrides.update(agent_overrides or {})
     steps = max(frames // repeat, 1)
     space, shape = env.action_space, env.observation_space.shape
     if hasattr(space, "n"):
-        config: Any = DQNConfig(**overrides)
+        config: Any = _agent_config(DQNConfig, overrides)
         agent: Any = DQN(obs_shape=shape, num_actions=int(space.n), config=config, action_repeat=repeat, device=device, seed=seed)
         replay: Any = PixelReplayBuffer(capacity=min(steps, 1_000_000), frame_shape=(1, *shape[1:]), action_shape=(),
                                         frame_stack=shape[0], action_dtype=np.int64, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "dqn", config
     if len(shape) == 3:
-        config = DrQv2Config(**overrides)
+        config = _agent_config(DrQv2Config, overrides)
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
         replay = PixelReplayBuffer(capacity=min(steps, 150_000), frame_shape=(3, *shape[1:]), action_shape=space.shape,
                                    frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "drqv2", config
-    config = SACConfig(**overrides)
+    config = _agent_config(SACConfig, overrides)
     agent = SAC(obs_dim=shape[0], action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
     replay = ReplayBuffer(capacity=steps, obs_shape=shape, action_shape=space.shape, nstep=1, gamma=config.discount)
     return env, eval_env, agent, replay, "sac", config
@@ -67,6 +79,7 @@ def rl(
     progress: bool = True,
     checkpoint_every: int = 50_000,
     resume: bool = False,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
@@ -76,13 +89,14 @@ def rl(
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
-                                                       hidden_dim=hidden_dim, seed_frames=seed_frames, device=device)
+                                                       hidden_dim=hidden_dim, seed_frames=seed_frames, device=device,
+                                                       env_kwargs=env_kwargs)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every)
     os.makedirs(out, exist_ok=True)
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
-            "checkpoint_every": checkpoint_every}
+            "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {})}
     if not resume:
         with open(os.path.join(out, "config.json"), "w") as f:
             json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
@@ -106,53 +120,110 @@ def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
     return rl(out=run_dir, progress=progress, resume=True, **cfg["args"])
 
 
-def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC, dict[str, Any]]:
-    """The trained agent of an ``otil rl`` run (``agent.pt`` + ``config.json``)."""
+def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:
+    """The environment options a run was made with (its ``env_kwargs`` and ``action_repeat``)."""
+    kw = dict(args.get("env_kwargs") or {})
+    if args.get("action_repeat"):
+        kw["action_repeat"] = args["action_repeat"]
+    return kw
+
+
+def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, Any, dict[str, Any]]:
+    """(agent, evaluation environment, config) of a finished ``otil rl`` or ``otil train`` run."""
     for name in ("config.json", "agent.pt"):
         if not os.path.exists(os.path.join(run_dir, name)):
-            raise FileNotFoundError(f"{run_dir} has no {name}: not a finished otil rl run")
+            raise FileNotFoundError(f"{run_dir} has no {name}: not a finished otil run "
+                                    "(an interrupted one continues with --resume)")
     with open(os.path.join(run_dir, "config.json")) as f:
         cfg = json.load(f)
+    args = cfg["args"]
+    _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
+                                   seed=seed, device=device, agent_overrides=cfg["agent_config"],
+                                   env_kwargs=run_env_kwargs(args))
+    agent.load_state_dict(torch.load(os.path.join(run_dir, "agent.pt"), map_location=device, weights_only=False))
+    return agent, env, cfg
+
+
+def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC, dict[str, Any]]:
+    """The trained state-based (SAC) agent of an ``otil rl`` run: the experts demos are rolled out from."""
+    agent, _, cfg = load_run(run_dir, device=device)
     if cfg.get("agent") != "sac":
         raise ValueError(f"{run_dir}: demos are rolled out from state-based (SAC) experts, this run used {cfg.get('agent')}")
-    env = make(cfg["args"]["env_id"], obs="states")
-    agent = SAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0],
-                config=SACConfig(**cfg["agent_config"]), action_repeat=int(env.action_repeat), device=device)
-    agent.load_state_dict(torch.load(os.path.join(run_dir, "agent.pt"), map_location=device, weights_only=False))
     return agent, cfg
+
+
+def evaluate_run(run_dir: str, *, episodes: int = 10, seed: int = 20_000, video: str | None = None,
+                 device: str = "cpu") -> dict[str, Any]:
+    """Score a saved agent on the true return (deterministic policy), optionally writing an mp4 of episode 1."""
+    from otil.train.loop import evaluate
+
+    agent, env, cfg = load_run(run_dir, device=device, seed=seed)
+    env.reset(seed=seed)
+    returns = []
+    for i in range(episodes):
+        returns.append(evaluate(env, agent, 1, 10**9, video=video if i == 0 else None))
+    out = {"run": run_dir, "env_id": cfg["args"]["env_id"], "episodes": episodes, "returns": returns,
+           "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)), "video": video}
+    expert = (cfg.get("demos") or {}).get("mean_return")
+    if expert:
+        out["expert_return"] = expert
+        out["normalized_return"] = out["mean_return"] / expert
+    return out
 
 
 def make_demos(*, expert: str, out: str, num_demos: int = 10, seed: int = 1000, pixels: bool = False,
                progress: bool = True) -> dict[str, Any]:
-    """Roll out an expert's deterministic policy into a demo set (states, and frames with ``pixels``)."""
+    """Roll out an expert's deterministic policy into a demo set.
+
+    State experts (SAC) record states, and frames with ``pixels``; pixel
+    experts record frames and, on DMC, the states too; Atari experts (DQN)
+    record grey frames only.
+    """
     from tqdm import tqdm
 
     from otil.data import save_demos
 
-    agent, cfg = load_agent(expert)
+    agent, _, cfg = load_run(expert)
     env_id = cfg["args"]["env_id"]
-    env = make(env_id, obs="states", seed=seed, record_pixels=pixels)
+    kind = cfg.get("obs") or cfg["args"].get("obs") or "states"
+    atari = env_id.startswith("atari:")
+    env = make(env_id, obs=kind, seed=seed, **run_env_kwargs(cfg["args"]),
+               **({} if atari or kind == "pixels" else {"record_pixels": pixels}))
+    pixels = pixels or kind == "pixels"
+
+    def record(obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if atari:
+            return None, np.asarray(obs[-1:], np.uint8)  # the newest grey frame
+        state = obs if kind == "states" else info["state"]
+        return np.asarray(state, np.float32), (info["pixels"] if pixels else None)
+
     states, frames, actions, rewards = [], [], [], []
     for i in tqdm(range(num_demos), desc="demos", disable=not progress):
         obs, info = env.reset(seed=seed + i)
-        s, p, a, r = [obs], [info["pixels"]] if pixels else [], [], []
+        s0, p0 = record(obs, info)
+        s, p, a, r = [s0], [p0], [], []
         done = False
         while not done:
             act = agent.act(obs, 0, eval_mode=True)
             obs, rew, term, trunc, info = env.step(act)
-            s.append(obs)
+            si, pi = record(obs, info)
+            s.append(si)
+            p.append(pi)
             a.append(act)
             r.append(rew)
-            if pixels:
-                p.append(info["pixels"])
             done = term or trunc
-        states.append(np.asarray(s, np.float32))
-        actions.append(np.asarray(a, np.float32))
-        rewards.append(np.asarray(r, np.float32))
+        if not atari:
+            states.append(np.asarray(s, np.float32))
         if pixels:
             frames.append(np.asarray(p, np.uint8))
-    save_demos(out, env_id=env_id, states=states, actions=actions, rewards=rewards, pixels=frames if pixels else None,
-               action_space={"kind": "box", "shape": list(env.action_space.shape), "low": -1.0, "high": 1.0},
+        actions.append(np.asarray(a))
+        rewards.append(np.asarray(r, np.float32))
+    space = env.action_space
+    action_space = ({"kind": "discrete", "n": int(space.n)} if hasattr(space, "n") else
+                    {"kind": "box", "shape": list(space.shape), "low": -1.0, "high": 1.0})
+    save_demos(out, env_id=env_id, states=None if atari else states, actions=actions, rewards=rewards,
+               action_repeat=int(getattr(env, "action_repeat", 1)),
+               pixels=frames if pixels else None, action_space=action_space,
                made_by={"command": "otil demos", "expert": os.path.abspath(expert), "seed": seed,
                         "expert_eval_return": _final_return(expert)})
     returns = [float(x.sum()) for x in rewards]

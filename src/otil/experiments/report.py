@@ -1,0 +1,221 @@
+"""Learning curves and expert-normalised returns from run directories (``otil report``).
+
+A run directory is what ``otil train`` (or ``otil rl``) writes: ``config.json``
+and ``eval.csv``. Runs are grouped by task and method; seeds of one group are
+aggregated as the paper's figures do:
+
+- learning curves (Figures 4-6): the mean true return across seeds with a 90%
+  confidence band, mean +- t_{0.95, n-1} * s / sqrt(n) (Student's t, since
+  there are few seeds), on the evaluation frames every seed reached;
+- expert-normalised final returns (Figures 7-12): final return / mean demo
+  return, per seed, with the same 90% interval;
+- frames to 90% of the expert: per seed, the first evaluation at or above
+  0.9 x expert return; a seed that never gets there counts as not reached.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run's evaluation curve and identity."""
+
+    path: str
+    env_id: str
+    method: str
+    seed: int
+    frames: np.ndarray
+    returns: np.ndarray
+    expert_return: float | None
+
+    @property
+    def final(self) -> float:
+        return float(self.returns[-1])
+
+
+def find_runs(paths: list[str]) -> list[Run]:
+    """Every run directory at or below ``paths`` (a run dir has config.json and eval.csv)."""
+    runs: list[Run] = []
+    for root in paths:
+        if not os.path.isdir(root):
+            raise FileNotFoundError(f"{root} is not a directory of runs")
+        for dirpath, _dirs, files in sorted(os.walk(root)):
+            if "config.json" in files and "eval.csv" in files:
+                run = _load(dirpath)
+                if run is not None:
+                    runs.append(run)
+    if not runs:
+        raise FileNotFoundError(f"no runs (directories with config.json and eval.csv) under {', '.join(paths)}")
+    return runs
+
+
+def _load(path: str) -> Run | None:
+    with open(os.path.join(path, "config.json")) as f:
+        cfg = json.load(f)
+    with open(os.path.join(path, "eval.csv")) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    args = cfg.get("args", {})
+    method = cfg.get("method") or ("rl (true reward)" if cfg.get("command") == "rl" else "?")
+    label = cfg.get("label") or method
+    return Run(path=path, env_id=args.get("env_id", "?"), method=label, seed=int(args.get("seed", 0)),
+               frames=np.array([int(r["frame"]) for r in rows]), returns=np.array([float(r["eval_return"]) for r in rows]),
+               expert_return=(cfg.get("demos") or {}).get("mean_return"))
+
+
+def mean_ci(x: np.ndarray, level: float = 0.90) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over axis 0 and the half-width of its ``level`` Student-t confidence interval (0 for one seed)."""
+    from scipy import stats
+
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    mean = x.mean(0)
+    if n < 2:
+        return mean, np.zeros_like(mean)
+    half = stats.t.ppf(0.5 + level / 2, n - 1) * x.std(0, ddof=1) / np.sqrt(n)
+    return mean, half
+
+
+def group(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
+    out: dict[tuple[str, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        out[(r.env_id, r.method)].append(r)
+    return dict(sorted(out.items()))
+
+
+def frames_to(run: Run, fraction: float = 0.9) -> int | None:
+    """First evaluation frame with return >= fraction x expert return (None if never, or no expert)."""
+    if not run.expert_return:
+        return None
+    hit = np.nonzero(run.returns >= fraction * run.expert_return)[0]
+    return int(run.frames[hit[0]]) if len(hit) else None
+
+
+def summarize(runs: list[Run]) -> list[dict[str, Any]]:
+    """One row per (task, method): seeds, final return, normalised return (mean, 90% CI), frames to 90%."""
+    rows = []
+    for (env_id, method), rs in group(runs).items():
+        finals = np.array([r.final for r in rs])
+        m, h = mean_ci(finals)
+        row: dict[str, Any] = {"env_id": env_id, "method": method, "seeds": len(rs), "final_return": float(m),
+                               "final_return_ci": float(h), "frames": int(max(r.frames[-1] for r in rs))}
+        expert = rs[0].expert_return
+        if expert:
+            nm, nh = mean_ci(finals / expert)
+            hits = [frames_to(r) for r in rs]
+            reached = [h_ for h_ in hits if h_ is not None]
+            row.update(expert_return=float(expert), normalized=float(nm), normalized_ci=float(nh),
+                       frames_to_90=[h_ for h_ in hits], reached_90=f"{len(reached)}/{len(rs)}",
+                       median_frames_to_90=float(np.median(reached)) if len(reached) == len(rs) else None)
+        rows.append(row)
+    return rows
+
+
+def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
+    """Figure 4-6 style: one panel per task, mean return with a 90% band per method, expert as a dashed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = group(runs)
+    tasks = sorted({env for env, _ in groups})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.6), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        expert = None
+        for (env_id, method), rs in groups.items():
+            if env_id != task:
+                continue
+            n = min(len(r.frames) for r in rs)
+            x = rs[0].frames[:n]
+            mean, half = mean_ci(np.stack([r.returns[:n] for r in rs]))
+            ax.plot(x, mean, label=f"{method} ({len(rs)} seed{'s' if len(rs) > 1 else ''})")
+            ax.fill_between(x, mean - half, mean + half, alpha=0.25)
+            expert = expert or rs[0].expert_return
+        if expert:
+            ax.axhline(expert, color="k", ls="--", lw=1, label="expert")
+        ax.set_title(task)
+        ax.set_xlabel("frames")
+        ax.set_ylabel("episode return (true)")
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_normalized(runs: list[Run], path: str) -> str:
+    """Figure 7-12 style: final return / expert return per method and task, with 90% intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in summarize(runs) if "normalized" in r]
+    if not rows:
+        raise ValueError("no run has demos with an expert return to normalise by")
+    tasks = sorted({r["env_id"] for r in rows})
+    methods = sorted({r["method"] for r in rows})
+    width = 0.8 / len(methods)
+    fig, ax = plt.subplots(figsize=(max(4, 1.6 * len(tasks) * len(methods) ** 0.5), 3.6))
+    for j, m in enumerate(methods):
+        xs, ys, es = [], [], []
+        for i, t in enumerate(tasks):
+            for r in rows:
+                if r["env_id"] == t and r["method"] == m:
+                    xs.append(i + j * width)
+                    ys.append(r["normalized"])
+                    es.append(r["normalized_ci"])
+        ax.bar(xs, ys, width, yerr=es, capsize=3, label=m)
+    ax.axhline(1.0, color="k", ls="--", lw=1)
+    ax.set_xticks([i + width * (len(methods) - 1) / 2 for i in range(len(tasks))], tasks)
+    ax.set_ylabel("final return / expert return")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """The summary table (what ``otil report`` prints and writes)."""
+    lines = ["| task | method | seeds | frames | final return (90% CI) | / expert | reached 90% | median frames to 90% |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        norm = f"{r['normalized']:.2f} ± {r['normalized_ci']:.2f}" if "normalized" in r else "-"
+        med = r.get("median_frames_to_90")
+        lines.append(f"| {r['env_id']} | {r['method']} | {r['seeds']} | {r['frames']} | "
+                     f"{r['final_return']:.1f} ± {r['final_return_ci']:.1f} | {norm} | {r.get('reached_90', '-')} | "
+                     f"{'-' if med is None else f'{med:.0f}'} |")
+    return "\n".join(lines)
+
+
+def report(paths: list[str], out: str) -> dict[str, Any]:
+    """Write ``curves.png``, ``normalized.png`` (when demos give an expert return) and ``summary.md`` to ``out``."""
+    runs = find_runs(paths)
+    os.makedirs(out, exist_ok=True)
+    rows = summarize(runs)
+    files = [plot_curves(runs, os.path.join(out, "curves.png"))]
+    if any("normalized" in r for r in rows):
+        files.append(plot_normalized(runs, os.path.join(out, "normalized.png")))
+    table = markdown(rows)
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("# otil report\n\nRuns: " + ", ".join(paths) + "\n\n" + table + "\n\n"
+                "Bands and ± are 90% Student-t confidence intervals across seeds.\n")
+    files.append(os.path.join(out, "summary.md"))
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(rows, f, indent=2)
+    return {"rows": rows, "table": table, "files": files, "runs": len(runs)}

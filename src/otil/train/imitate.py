@@ -1,0 +1,240 @@
+"""Imitation from observations (Algorithm 1, paper Appendix C): ``otil train``.
+
+    demos = load_demos(path, obs=...)          # states, or pixel stacks
+    agent = SAC | DrQ-v2 | DQN                 # by observation type (Section 4.2)
+    rewarder = make_rewarder(method, demos)    # Table 1 row, or DAC's discriminator
+    train(..., reward_fn=LoopRewarder(...))    # relabel each episode at its end
+
+Every method uses the same backbone, budget and exploration for a fair
+comparison (Section 4.2). Per setting (Table 2): reward scale 10 / 200 / 1000
+and top-K 3 / 1 / 1 for DMC states / DMC pixels / Atari.
+
+The wiring the rewarders need from the loop lives in :class:`LoopRewarder`:
+the target encoder syncs from ``agent.encoder`` every P episodes (Eq. (10));
+SIL's discriminator takes its adversarial step on each episode; DAC's
+discriminator trains on replay batches after every agent update.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+import torch
+
+from otil import __version__
+from otil.data import load_demos
+from otil.data.demos import DemoError, DemoSet
+from otil.rewards import OVERRIDES, PRESETS, make_rewarder
+from otil.rewards.adversarial import DACRewarder
+from otil.rewards.errors import RewarderInputError
+from otil.train.loop import LoopConfig, train
+from otil.train.run import build
+
+METHODS = (*PRESETS, "dac")
+
+
+class LoopRewarder:
+    """A rewarder as Algorithm 1 calls it: rewards at episode end, plus the rewarder's own upkeep.
+
+    - ``target_encoder`` preprocessors: ``sync(agent.encoder)`` every
+      ``config.update_every`` (P) episodes, after the episode's rewards.
+    - ``discriminator`` (SIL): one adversarial step on the episode.
+    - DAC: ``update_step`` trains the discriminator on replay after each agent update.
+    """
+
+    def __init__(self, *, rewarder: Any, agent: Any) -> None:
+        self.rewarder, self.agent = rewarder, agent
+        self.episodes = 0
+        self.metrics: dict[str, float] = {}
+        pre = getattr(getattr(rewarder, "config", None), "preprocessor", None)
+        self.syncs = pre == "target_encoder"
+        self.adversarial = pre == "discriminator"
+        self.period = int(getattr(getattr(rewarder, "config", None), "update_every", 1) or 1)
+        if hasattr(rewarder, "update_step"):
+            self.update_step = rewarder.update_step
+
+    def __call__(self, next_obs: np.ndarray) -> np.ndarray:
+        rewards = self.rewarder(next_obs)
+        self.episodes += 1
+        if self.syncs and self.episodes % self.period == 0:
+            self.rewarder.sync(self.agent.encoder)
+        if self.adversarial:
+            self.metrics = self.rewarder.update(next_obs)
+        return rewards
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"episodes": self.episodes, "rewarder": self.rewarder.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes = int(state["episodes"])
+        self.rewarder.load_state_dict(state["rewarder"])  # holds the target encoder as of the last sync
+
+
+def setting_of(env_id: str, obs: str) -> str:
+    """Table 2's setting: atari, pixels (DMC) or states."""
+    return "atari" if env_id.startswith("atari:") else obs
+
+
+def demo_identity(path: str, demos: DemoSet) -> dict[str, Any]:
+    """What identifies a demo set in a run's config: file, sha256, and its own meta."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    meta = demos.meta
+    return {"path": os.path.abspath(path), "sha256": h.hexdigest(), "env_id": meta.get("env_id"), "obs": demos.obs,
+            "num_demos": len(demos), "returns": [float(r) for r in demos.returns], "mean_return": float(demos.returns.mean()),
+            "made_by": meta.get("made_by"), "created": meta.get("created")}
+
+
+def make_method_rewarder(
+    method: str, demos: DemoSet, *, agent: Any, setting: str, device: str, seed: int,
+    overrides: dict[str, Any] | None = None,
+) -> Any:
+    """The rewarder of ``method`` (``METHODS``) on ``demos``, wired to ``agent``'s encoder where it needs one."""
+    overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if method not in METHODS:
+        raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+    if method == "dac":
+        if overrides:
+            raise RewarderInputError(
+                f"reward override(s) {', '.join(sorted(overrides))} do not apply to dac (a discriminator reward, "
+                f"not an OT rewarder); they apply to {', '.join(PRESETS)}")
+        return DACRewarder(demos=demos, device=device, seed=seed)
+    pre = overrides.get("preprocessor")
+    pixels = demos.observations[0].ndim == 4
+    wants_encoder = pre in ("target_encoder", "encoder", "random_encoder") or (pre is None and method == "otil" and pixels)
+    return make_rewarder(method, demos, encoder=agent.encoder if wants_encoder else None, setting=setting,
+                         device=device, seed=seed, **overrides)
+
+
+def _frame_stack(env: Any, env_id: str, obs: str) -> int:
+    if obs != "pixels":
+        return 1
+    return env.observation_space.shape[0] // (1 if env_id.startswith("atari:") else 3)
+
+
+def demo_stride(path: str, env: Any, env_id: str) -> int:
+    """How many recorded demo steps make one step of the run (run action repeat / demos' action repeat)."""
+    import json as _json
+
+    meta = _json.loads(str(np.load(path, allow_pickle=False)["meta"])) if os.path.exists(path) else {}
+    default = {"dmc": 2, "atari": 4}.get(env_id.split(":", 1)[0], 1)
+    recorded = int(meta.get("action_repeat") or default)
+    run = int(getattr(env, "action_repeat", 1))
+    if run % recorded:
+        raise DemoError(f"the demos were recorded at action repeat {recorded}; the run's action repeat ({run}) "
+                        f"must be a multiple of it")
+    return run // recorded
+
+
+def check_demos(demos: DemoSet, env: Any, env_id: str, obs: str) -> None:
+    """Demos must be of the run's environment and observation kind, and shaped as its observations."""
+    if demos.meta.get("env_id") != env_id:
+        raise DemoError(f"the demos are of {demos.meta.get('env_id')}, but the run is on {env_id}; "
+                        f"make demos for {env_id} with 'otil expert' and 'otil demos'")
+    want = tuple(env.observation_space.shape)
+    got = tuple(demos.observations[0].shape[1:])
+    if got != want:
+        raise DemoError(f"demo observations have per-step shape {got}, the environment's {obs} are {want}")
+
+
+def imitate(
+    *,
+    env_id: str,
+    demos: str,
+    out: str,
+    method: str = "otil",
+    obs: str | None = None,
+    frames: int = 100_000,
+    seed: int = 0,
+    eval_every: int = 10_000,
+    eval_episodes: int = 5,
+    device: str = "cpu",
+    progress: bool = True,
+    checkpoint_every: int = 50_000,
+    video: bool = False,
+    action_repeat: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    agent_overrides: dict[str, Any] | None = None,
+    reward_overrides: dict[str, Any] | None = None,
+    resume: bool = False,
+) -> dict[str, Any]:
+    """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
+
+    ``reward_overrides`` are any of :data:`otil.rewards.OVERRIDES` (each ablation
+    of Figures 7-12 is one of them); ``agent_overrides`` any field of the
+    backbone's config. ``action_repeat`` overrides the environment's (DMC: 2);
+    demos recorded at a smaller repeat that divides it are subsampled to match
+    (:func:`otil.data.load_demos`'s ``stride``). Everything is checked before
+    training starts. ``env_kwargs`` go to :func:`otil.envs.make`. The run
+    directory gets ``config.json`` (resolved config, otil version, demo
+    identity), logs, checkpoints, ``agent.pt`` and ``summary.json`` (with the
+    expert's return and the normalised score).
+    """
+    if method not in METHODS:
+        raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+    unknown = sorted(set(reward_overrides or {}) - set(OVERRIDES))
+    if unknown:
+        raise RewarderInputError(f"unknown reward override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
+    obs = obs or ("pixels" if env_id.startswith("atari:") else "states")
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    env_kwargs = {**(env_kwargs or {}), **({} if action_repeat is None else {"action_repeat": action_repeat})}
+    env, eval_env, agent, replay, name, agent_config = build(
+        env_id=env_id, obs=obs, frames=frames, seed=seed, device=device, agent_overrides=agent_overrides,
+        env_kwargs=env_kwargs)
+    demo_set = load_demos(demos, obs=obs, env_id=env_id, frame_stack=_frame_stack(env, env_id, obs),
+                          stride=demo_stride(demos, env, env_id))
+    check_demos(demo_set, env, env_id, obs)
+    setting = setting_of(env_id, obs)
+    rewarder = make_method_rewarder(method, demo_set, agent=agent, setting=setting, device=device, seed=seed,
+                                    overrides=reward_overrides)
+    loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
+                      checkpoint_every=checkpoint_every, video=video)
+    expert_return = float(demo_set.returns.mean())
+    os.makedirs(out, exist_ok=True)
+    args = {"env_id": env_id, "demos": demos, "method": method, "obs": obs, "frames": frames, "seed": seed,
+            "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
+            "checkpoint_every": checkpoint_every, "video": video, "action_repeat": action_repeat,
+            "env_kwargs": dict(env_kwargs), "agent_overrides": dict(agent_overrides or {}),
+            "reward_overrides": dict(reward_overrides or {})}
+    rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
+    identity = demo_identity(demos, demo_set)
+    config_path = os.path.join(out, "config.json")
+    if resume and os.path.exists(config_path):
+        with open(config_path) as f:
+            if json.load(f)["demos"]["sha256"] != identity["sha256"]:
+                raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
+    else:
+        with open(config_path, "w") as f:
+            json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method, "obs": obs,
+                       "setting": setting, "agent": name, "agent_config": asdict(agent_config), "rewarder": rconf,
+                       "loop": asdict(loop), "demos": identity}, f, indent=2)
+    summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
+                    reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume)
+    summary["expert_return"] = expert_return
+    if summary.get("final_eval_return") is not None:
+        summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    if not summary.get("interrupted"):
+        torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
+    return summary
+
+
+def resume_imitate(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
+    """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with."""
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{run_dir} has no config.json: not an otil run directory")
+    with open(path) as f:
+        cfg = json.load(f)
+    if cfg.get("command") != "train":
+        raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil train'")
+    return imitate(out=run_dir, progress=progress, resume=True, **cfg["args"])

@@ -1,0 +1,43 @@
+"""The main job: ``otil quickstart`` imitates the shipped demonstrations on a 2-core CPU.
+
+It is ``otil train --method otil`` on ``dmc:cartpole_swingup`` from states with
+the 10 shipped demos, observations only, and a CPU-sized backbone:
+
+- SAC with hidden width 256 (the paper's 1024 is for GPUs),
+- learning rate and seed frames set for a short budget (``QUICKSTART_AGENT``;
+  the paper's Table 2 values are 1e-4 and 12000, sized for 1M-frame runs),
+
+everything else as in the paper (OTIL's rewarder: rolling agent standard-scaling,
+cosine cost, Sinkhorn, top-3, reward scale 10). It ends with the true return
+next to the expert's and ``learning_curve.png`` in the run directory.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from otil.experiments.report import find_runs, plot_curves
+from otil.train.imitate import imitate
+
+QUICKSTART_ENV = "dmc:cartpole_swingup"
+QUICKSTART_FRAMES = 60_000
+QUICKSTART_AGENT: dict[str, Any] = {"hidden_dim": 256, "lr": 1e-3, "seed_frames": 4000}
+_REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+SHIPPED_DEMOS = os.path.join(_REPO, "data", "demos", "cartpole_swingup.npz")
+
+
+def quickstart(*, out: str = "runs/quickstart", frames: int | None = None, seed: int = 0, progress: bool = True,
+               demos: str | None = None) -> dict[str, Any]:
+    """Run the quickstart imitation job; returns the run summary plus ``plot`` (the learning-curve PNG)."""
+    demos = demos or SHIPPED_DEMOS
+    if not os.path.exists(demos):
+        raise FileNotFoundError(f"the shipped demonstrations are not at {demos}; run from a clone of the otil "
+                                "repository (pip install -e .), or remake them with 'make demos'")
+    frames = frames or QUICKSTART_FRAMES
+    summary = imitate(env_id=QUICKSTART_ENV, demos=demos, out=out, method="otil", frames=frames, seed=seed,
+                      eval_every=max(frames // 12, 1000), eval_episodes=5, checkpoint_every=frames // 2,
+                      progress=progress, agent_overrides=dict(QUICKSTART_AGENT))
+    summary["plot"] = plot_curves(find_runs([out]), os.path.join(out, "learning_curve.png"),
+                                  title="otil quickstart: imitation from observations only")
+    return summary

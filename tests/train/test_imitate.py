@@ -1,0 +1,211 @@
+"""End-to-end imitation runs (Algorithm 1) of every method, and the checks made before training."""
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from otil.cli import main
+from otil.data import load_demos, save_demos
+from otil.data.demos import DemoError
+from otil.rewards import RewarderInputError
+from otil.rewards.adversarial import DACRewarder
+from otil.train.imitate import METHODS, imitate, resume_imitate
+from otil.train.quickstart import SHIPPED_DEMOS
+from otil.train.run import evaluate_run, make_demos, rl
+
+ENV = "dmc:cartpole_swingup"
+FAST = dict(env_id=ENV, demos=SHIPPED_DEMOS, frames=2000, eval_every=1000, eval_episodes=1, progress=False,
+            agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 64})
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_trains_end_to_end_on_states(tmp_path, method):
+    s = imitate(out=str(tmp_path), method=method, **FAST)
+    assert s["frames"] == 2000 and np.isfinite(s["final_eval_return"])
+    rows = list(csv.DictReader(open(tmp_path / "train.csv")))
+    assert [int(r["frame"]) for r in rows] == [1000, 2000]
+    imit = [float(r["imitation_return"]) for r in rows]
+    assert all(np.isfinite(imit)) and imit != [float(r["true_return"]) for r in rows]
+    cfg = json.load(open(tmp_path / "config.json"))
+    assert cfg["method"] == method and cfg["agent"] == "sac" and cfg["otil_version"]
+    assert cfg["demos"]["sha256"] and cfg["demos"]["num_demos"] == 10 and cfg["demos"]["env_id"] == ENV
+    assert cfg["rewarder"]  # the resolved rewarder config is recorded
+    assert s["expert_return"] == pytest.approx(np.mean(load_demos(SHIPPED_DEMOS).returns))
+    assert set(s["time_split"]) >= {"env_share", "update_share", "rewarder_share"}
+    if method == "dac":
+        assert "dac_loss" in s["last_metrics"]
+
+
+def test_otil_records_the_table2_defaults_for_states(tmp_path):
+    imitate(out=str(tmp_path), method="otil", **{**FAST, "frames": 1000, "eval_every": 1000})
+    r = json.load(open(tmp_path / "config.json"))["rewarder"]
+    assert (r["preprocessor"], r["cost"], r["solver"], r["aggregate"], r["top_k"], r["scale"]) == \
+        ("agent_standardize", "cosine", "sinkhorn", "topk", 3, 10.0)
+
+
+def test_a_reward_override_is_one_flag(tmp_path):
+    rc = main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--out", str(tmp_path), "--frames", "1000",
+               "--eval-every", "1000", "--eval-episodes", "1", "--hidden-dim", "32", "--seed-frames", "500",
+               "--cost", "euclidean", "--top-k", "1", "--no-progress"])
+    assert rc == 0
+    r = json.load(open(tmp_path / "config.json"))["rewarder"]
+    assert r["cost"] == "euclidean" and r["top_k"] == 1 and sorted(r["overrides"]) == ["cost", "top_k"]
+
+
+def test_train_resumes_after_a_stop_with_the_same_results(tmp_path, monkeypatch):
+    import signal
+
+    from otil.train import imitate as imitate_mod
+
+    kw = {**FAST, "frames": 3000, "checkpoint_every": 1000, "method": "sil"}  # SIL: a rewarder with its own state
+    full = imitate(out=str(tmp_path / "full"), **kw)
+    original = imitate_mod.LoopRewarder.__call__
+
+    def stop_after_first_episode(self, next_obs):
+        if self.episodes == 1:
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the loop checkpoints at this episode's end and stops
+        return original(self, next_obs)
+
+    monkeypatch.setattr(imitate_mod.LoopRewarder, "__call__", stop_after_first_episode)
+    part = imitate(out=str(tmp_path / "part"), **kw)
+    assert part["interrupted"] and part["frames"] == 2000
+    monkeypatch.setattr(imitate_mod.LoopRewarder, "__call__", original)
+    resumed = resume_imitate(str(tmp_path / "part"), progress=False)
+    assert resumed["final_eval_return"] == full["final_eval_return"]
+    ref, got = (list(csv.DictReader(open(tmp_path / d / "train.csv"))) for d in ("full", "part"))
+    assert [r["frame"] for r in got] == [r["frame"] for r in ref] == ["1000", "2000", "3000"]
+    assert [r["imitation_return"] for r in got] == [r["imitation_return"] for r in ref]
+
+
+def test_eval_scores_a_saved_agent_and_writes_a_video(tmp_path):
+    imitate(out=str(tmp_path / "run"), method="otil", **{**FAST, "frames": 1000, "eval_every": 1000})
+    video = str(tmp_path / "ep.mp4")
+    res = evaluate_run(str(tmp_path / "run"), episodes=2, video=video)
+    assert len(res["returns"]) == 2 and 0 <= res["normalized_return"] < 2
+    assert os.path.getsize(video) > 1000
+    import cv2
+
+    cap = cv2.VideoCapture(video)
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    assert n == 501 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 84  # reset frame + 500 steps
+
+
+def test_report_draws_curves_and_a_table(tmp_path, capsys):
+    for seed in (0, 1):
+        imitate(out=str(tmp_path / "runs" / f"otil_{seed}"), method="otil", seed=seed, **{**FAST, "frames": 1000})
+    rc = main(["report", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "rep")])
+    assert rc == 0
+    for f in ("curves.png", "normalized.png", "summary.md"):
+        assert (tmp_path / "rep" / f).stat().st_size > 0
+    rows = json.load(open(tmp_path / "rep" / "summary.json"))
+    assert len(rows) == 1 and rows[0]["seeds"] == 2 and rows[0]["reached_90"] == "0/2"
+    assert "otil" in capsys.readouterr().out
+
+
+def test_otil_from_pixels_uses_the_target_encoder(tmp_path):
+    s = imitate(out=str(tmp_path), method="otil", obs="pixels", env_id=ENV, demos=SHIPPED_DEMOS, frames=1000,
+                eval_every=1000, eval_episodes=1, progress=False,
+                agent_overrides={"hidden_dim": 32, "seed_frames": 500, "batch_size": 32}, reward_overrides={"num_demos": 2})
+    cfg = json.load(open(tmp_path / "config.json"))
+    assert cfg["agent"] == "drqv2" and cfg["rewarder"]["preprocessor"] == "target_encoder"
+    assert cfg["rewarder"]["top_k"] == 1 and cfg["rewarder"]["scale"] == 200.0
+    assert np.isfinite(s["final_eval_return"])
+
+
+def test_otil_on_atari_with_pixel_only_demos(tmp_path):
+    expert = str(tmp_path / "expert")
+    # games cut at 2000 emulator frames (500 steps): an untrained Breakout player may never serve the ball
+    rl(env_id="atari:Breakout", out=expert, frames=1000, hidden_dim=16, seed_frames=500, eval_every=10_000,
+       eval_episodes=1, progress=False, env_kwargs={"max_episode_frames": 2000})
+    demos = str(tmp_path / "demos.npz")
+    made = make_demos(expert=expert, out=demos, num_demos=2, progress=False)
+    d = load_demos(demos, obs="pixels")
+    assert "states" not in d.meta["kinds"] and d.observations[0].shape[1:] == (4, 84, 84)
+    with pytest.raises(DemoError, match="no states"):
+        load_demos(demos, obs="states")
+    s = imitate(env_id="atari:Breakout", demos=demos, out=str(tmp_path / "run"), frames=2000, eval_every=10_000,
+                eval_episodes=1, progress=False, agent_overrides={"hidden_dim": 16, "seed_frames": 1000},
+                env_kwargs={"max_episode_frames": 2000})
+    cfg = json.load(open(tmp_path / "run" / "config.json"))
+    assert cfg["agent"] == "dqn" and cfg["setting"] == "atari" and cfg["rewarder"]["scale"] == 1000.0
+    assert s["frames"] == 2000 and made["num_demos"] == 2
+
+
+# -- bad input: a clear error before training starts ---------------------------------
+
+
+def _demos_of(tmp_path, env_id, d=5):
+    path = str(tmp_path / "other.npz")
+    save_demos(path, env_id=env_id, states=[np.zeros((4, d), np.float32)], actions=[np.zeros((3, 1), np.float32)],
+               rewards=[np.zeros(3, np.float32)])
+    return path
+
+
+def test_bad_inputs_fail_before_training(tmp_path):
+    out = str(tmp_path / "run")
+    base = {**FAST, "out": out}
+    with pytest.raises(RewarderInputError, match="unknown method 'gail'.*otil, pwil, sil, gwil, gdtw, dac"):
+        imitate(**{**base, "method": "gail"})
+    with pytest.raises(DemoError, match="demos of dmc:walker_walk, but the run is on dmc:cartpole_swingup"):
+        imitate(**{**base, "demos": _demos_of(tmp_path, "dmc:walker_walk")})
+    with pytest.raises(DemoError, match="no pixels.*--pixels"):
+        imitate(**{**base, "obs": "pixels", "demos": _demos_of(tmp_path, ENV)})
+    with pytest.raises(DemoError, match=r"per-step shape \(3,\).*\(5,\)"):
+        imitate(**{**base, "demos": _demos_of(tmp_path, ENV, d=3)})
+    with pytest.raises(RewarderInputError, match="do not apply to dac"):
+        imitate(**{**base, "method": "dac", "reward_overrides": {"cost": "euclidean"}})
+    with pytest.raises(RewarderInputError, match="top_k only applies to aggregate='topk'"):
+        imitate(**{**base, "method": "pwil", "reward_overrides": {"top_k": 2}})
+    with pytest.raises(RewarderInputError, match="unknown reward override.*valid"):
+        imitate(**{**base, "reward_overrides": {"temperature": 2}})
+    with pytest.raises(RewarderInputError, match="unknown solver 'sinkhorn2'"):
+        imitate(**{**base, "reward_overrides": {"solver": "sinkhorn2"}})
+    with pytest.raises(ValueError, match="unknown SACConfig setting.*valid"):
+        imitate(**{**base, "agent_overrides": {"hiddendim": 3}})
+    with pytest.raises(DemoError, match="not found"):
+        imitate(**{**base, "demos": str(tmp_path / "missing.npz")})
+    assert not os.path.exists(os.path.join(out, "train.csv"))  # nothing started
+
+
+def test_cli_reports_bad_input_without_a_traceback(tmp_path, capsys):
+    rc = main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--out", str(tmp_path), "--method", "gail"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "otil train: error: unknown method 'gail'" in err
+
+
+# -- the DAC discriminator -------------------------------------------------------------
+
+
+def test_dac_discriminator_learns_to_separate_and_rewards_expert_states():
+    rng = np.random.default_rng(0)
+    expert = [rng.normal(1.0, 0.3, size=(50, 3)).astype(np.float32) for _ in range(4)]
+    dac = DACRewarder(demos=expert, lr=1e-3, batch_size=64, seed=0)
+    agent_obs = torch.as_tensor(rng.normal(-1.0, 0.3, size=(64, 3)).astype(np.float32))
+    for _ in range(200):
+        idx = torch.as_tensor(rng.integers(0, len(dac.expert), 64))
+        m = dac.train_on(expert=dac.expert[idx], agent=agent_obs)
+    assert m["dac_expert_acc"] > 0.95 and m["dac_agent_acc"] > 0.95
+    r_exp = dac(expert[0]).mean()
+    r_agent = dac(agent_obs.numpy()).mean()
+    assert r_exp > 0 > r_agent  # logit of D: positive where the expert is
+    state = dac.state_dict()
+    other = DACRewarder(demos=expert, lr=1e-3, batch_size=64, seed=1)
+    other.load_state_dict(state)
+    np.testing.assert_allclose(other(expert[0]), dac(expert[0]))
+
+
+def test_dac_gradient_penalty_is_the_wgan_gp_term():
+    # with a linear discriminator f(x) = w.x + b the gradient is w everywhere: GP = (|w| - 1)^2 exactly
+    expert = [np.random.default_rng(1).normal(size=(40, 2)).astype(np.float32)]
+    dac = DACRewarder(demos=expert, grad_penalty=10.0, seed=0)
+    dac.net = torch.nn.Linear(2, 1)
+    with torch.no_grad():
+        dac.net.weight.copy_(torch.tensor([[3.0, 4.0]]))
+    dac.opt = torch.optim.SGD(dac.net.parameters(), lr=0.0)
+    x = dac.expert[:8]
+    m = dac.train_on(expert=x, agent=-x)
+    assert m["dac_grad_penalty"] == pytest.approx((5.0 - 1.0) ** 2, rel=1e-5)
