@@ -17,7 +17,7 @@ $(BIN)/otil: pyproject.toml
 setup: $(BIN)/otil
 
 quickstart: setup
-	$(BIN)/otil rewards-demo
+	$(BIN)/otil quickstart
 
 test: setup
 	$(BIN)/python -m pytest

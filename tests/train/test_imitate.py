@@ -107,13 +107,28 @@ def test_report_draws_curves_and_a_table(tmp_path, capsys):
 
 
 def test_otil_from_pixels_uses_the_target_encoder(tmp_path):
-    s = imitate(out=str(tmp_path), method="otil", obs="pixels", env_id=ENV, demos=SHIPPED_DEMOS, frames=1000,
-                eval_every=1000, eval_episodes=1, progress=False,
-                agent_overrides={"hidden_dim": 32, "seed_frames": 500, "batch_size": 32}, reward_overrides={"num_demos": 2})
+    # action repeat 8 (125-step episodes) keeps the rendering short; the demos (repeat 2) are subsampled to match
+    s = imitate(out=str(tmp_path), method="otil", obs="pixels", env_id=ENV, demos=SHIPPED_DEMOS, frames=2000,
+                eval_every=2000, eval_episodes=1, progress=False, action_repeat=8,
+                agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 32}, reward_overrides={"num_demos": 2})
     cfg = json.load(open(tmp_path / "config.json"))
     assert cfg["agent"] == "drqv2" and cfg["rewarder"]["preprocessor"] == "target_encoder"
     assert cfg["rewarder"]["top_k"] == 1 and cfg["rewarder"]["scale"] == 200.0
-    assert np.isfinite(s["final_eval_return"])
+    assert np.isfinite(s["final_eval_return"]) and s["episodes"] == 2
+    rows = list(csv.DictReader(open(tmp_path / "train.csv")))
+    assert [int(r["length"]) for r in rows] == [125, 125]
+
+
+def test_demo_stride_matches_a_larger_action_repeat():
+    full = load_demos(SHIPPED_DEMOS, obs="pixels")
+    sub = load_demos(SHIPPED_DEMOS, obs="pixels", stride=4)
+    assert len(sub.observations[0]) == 126 and len(sub.rewards[0]) == 125
+    assert sub.returns[0] == pytest.approx(full.returns[0], rel=1e-5)  # rewards summed over each stride
+    # the stack at kept step k holds the frames of kept steps k-2, k-1, k (not consecutive recorded frames)
+    np.testing.assert_array_equal(sub.observations[0][10][-3:], full.observations[0][40][-3:])
+    np.testing.assert_array_equal(sub.observations[0][10][:3], full.observations[0][32][-3:])
+    with pytest.raises(DemoError, match="stride"):
+        load_demos(SHIPPED_DEMOS, stride=0)
 
 
 def test_otil_on_atari_with_pixel_only_demos(tmp_path):

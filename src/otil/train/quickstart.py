@@ -6,6 +6,10 @@ the 10 shipped demos, observations only, and a CPU-sized backbone:
 - SAC with hidden width 256 (the paper's 1024 is for GPUs),
 - learning rate and seed frames set for a short budget (``QUICKSTART_AGENT``;
   the paper's Table 2 values are 1e-4 and 12000, sized for 1M-frame runs),
+- action repeat 8 instead of 2 (PlaNet's and DrQ's setting for cartpole): a
+  quarter of the agent steps and updates per frame. The shipped demos were
+  recorded at repeat 2 and are subsampled to every 4th observation, which is
+  what an agent acting every 8 frames observes of the same expert.
 
 everything else as in the paper (OTIL's rewarder: rolling agent standard-scaling,
 cosine cost, Sinkhorn, top-3, reward scale 10). It ends with the true return
@@ -21,7 +25,8 @@ from otil.experiments.report import find_runs, plot_curves
 from otil.train.imitate import imitate
 
 QUICKSTART_ENV = "dmc:cartpole_swingup"
-QUICKSTART_FRAMES = 60_000
+QUICKSTART_FRAMES = 100_000
+QUICKSTART_ACTION_REPEAT = 8
 QUICKSTART_AGENT: dict[str, Any] = {"hidden_dim": 256, "lr": 1e-3, "seed_frames": 4000}
 _REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 SHIPPED_DEMOS = os.path.join(_REPO, "data", "demos", "cartpole_swingup.npz")
@@ -37,7 +42,7 @@ def quickstart(*, out: str = "runs/quickstart", frames: int | None = None, seed:
     frames = frames or QUICKSTART_FRAMES
     summary = imitate(env_id=QUICKSTART_ENV, demos=demos, out=out, method="otil", frames=frames, seed=seed,
                       eval_every=max(frames // 12, 1000), eval_episodes=5, checkpoint_every=frames // 2,
-                      progress=progress, agent_overrides=dict(QUICKSTART_AGENT))
+                      action_repeat=QUICKSTART_ACTION_REPEAT, progress=progress, agent_overrides=dict(QUICKSTART_AGENT))
     summary["plot"] = plot_curves(find_runs([out]), os.path.join(out, "learning_curve.png"),
                                   title="otil quickstart: imitation from observations only")
     return summary

@@ -1,0 +1,85 @@
+"""Sample efficiency and time split of imitation from states: otil against pwil, dac and sil.
+
+Run:  python benchmarks/imitation.py [--tasks dmc:cartpole_swingup] [--methods otil pwil dac sil]
+                                     [--seeds 0 1 2] [--frames 100000] [--action-repeat 8] [--out DIR]
+
+Every method trains on the same backbone (SAC on states), budget, seeds and
+exploration (Section 4.2), from the task's demos in data/demos/<task>.npz.
+Cells run one after the other; a finished cell is not rerun, so the script can
+be restarted. At the end it writes the report (curves with 90% bands across
+seeds, expert-normalised returns, frames to 90% of the expert) to --out and
+prints the table and each method's split of wall time (environment, acting,
+updates, rewarder, evaluation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+from datetime import date
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
+
+from otil.experiments.report import report  # noqa: E402
+from otil.train.imitate import imitate  # noqa: E402
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", nargs="+", default=["dmc:cartpole_swingup"])
+    p.add_argument("--methods", nargs="+", default=["otil", "pwil", "dac", "sil"])
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--frames", type=int, default=100_000)
+    p.add_argument("--action-repeat", type=int, default=None, help="environment action repeat (DMC default 2)")
+    p.add_argument("--hidden-dim", type=int, default=256)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed-frames", type=int, default=4000)
+    p.add_argument("--eval-every", type=int, default=5000)
+    p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "imitation"))
+    a = p.parse_args()
+    agent = {"hidden_dim": a.hidden_dim, "lr": a.lr, "seed_frames": a.seed_frames}
+    print(f"# imitation benchmark, {date.today()}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(f"backbone SAC {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
+    for task in a.tasks:
+        demos = os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+        if not os.path.exists(demos):
+            print(f"skip {task}: no demos at {demos} (make them with otil expert + otil demos)")
+            continue
+        for method in a.methods:
+            for seed in a.seeds:
+                run = os.path.join(a.out, task.replace(":", "_"), f"{method}_s{seed}")
+                done = os.path.join(run, "summary.json")
+                if os.path.exists(done) and json.load(open(done)).get("final_eval_return") is not None:
+                    continue
+                resume = os.path.exists(os.path.join(run, "checkpoint.pt"))
+                s = imitate(env_id=task, demos=demos, out=run, method=method, seed=seed, frames=a.frames,
+                            eval_every=a.eval_every, eval_episodes=5, checkpoint_every=a.frames // 4,
+                            action_repeat=a.action_repeat, agent_overrides=agent, progress=False, resume=resume)
+                print(f"{task} {method} seed {seed}: {s['final_eval_return']:.1f} "
+                      f"({s['wall_time']:.0f} s, {s['fps']:.0f} frames/s)", flush=True)
+    res = report([a.out], os.path.join(a.out, "report"))
+    print("\n" + res["table"] + "\n")
+    print("| method | env | act | update | rewarder | eval | other | frames/s |\n|---|---:|---:|---:|---:|---:|---:|---:|")
+    splits: dict[str, list] = {}
+    for dirpath, _d, files in sorted(os.walk(a.out)):
+        if "summary.json" in files and "config.json" in files:
+            cfg, s = (json.load(open(os.path.join(dirpath, f))) for f in ("config.json", "summary.json"))
+            if s.get("time_split"):
+                splits.setdefault(cfg["method"], []).append((s["time_split"], s["fps"]))
+    for method, rows in sorted(splits.items()):
+        share = {k: 100 * np.mean([r[0][f"{k}_share"] for r in rows]) for k in ("env", "act", "update", "rewarder", "eval", "other")}
+        print(f"| {method} | " + " | ".join(f"{share[k]:.1f}%" for k in share) + f" | {np.mean([r[1] for r in rows]):.0f} |")
+    print(f"\nreport: {', '.join(res['files'])}")
+
+
+if __name__ == "__main__":
+    main()
