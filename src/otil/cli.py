@@ -167,7 +167,8 @@ def _train(args: argparse.Namespace) -> int:
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
                           frames=args.frames, seed=args.seed, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                           device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
-                          video=args.video, agent_overrides=agent, reward_overrides=reward)
+                          video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
+                          reward_overrides=reward)
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
@@ -295,6 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
+    tr.add_argument("--action-repeat", type=int, default=None,
+                    help="frames per agent step (DMC default 2, as the paper); demos recorded at a divisor of it are subsampled")
     tr.add_argument("--video", action="store_true", help="write an mp4 of the first episode of each evaluation")
     tr.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -308,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, (_, typ, help_) in REWARD_FLAGS.items():
         rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)
     tr.set_defaults(func=_train)
-    qs = sub.add_parser("quickstart", help="the main job: imitate the shipped cartpole_swingup demos on CPU (~7 min)",
+    qs = sub.add_parser("quickstart", help="the main job: imitate the shipped cartpole_swingup demos on CPU (about 3 min)",
                         description="Train otil from observations only on dmc:cartpole_swingup with the shipped "
                         "demonstrations and CPU-sized settings, then print the agent's true return next to the "
                         "expert's and write a learning-curve PNG into the run directory.")
