@@ -165,7 +165,8 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
         raise DemoError(f"{path}: unsupported format {meta.get('format')!r} version {meta.get('format_version')!r} "
                         f"(this otil reads otil-demos up to version {FORMAT_VERSION})")
     if env_id is not None and meta["env_id"] != env_id:
-        raise DemoError(f"{path} holds demos of {meta['env_id']}, but the run is on {env_id}")
+        raise DemoError(f"{path} holds demos of {meta['env_id']}, but the run is on {env_id}; "
+                        f"make demos for {env_id} with 'otil expert' and 'otil demos'")
     if obs not in meta["kinds"]:
         raise DemoError(f"{path} has no {obs} (it recorded {', '.join(meta['kinds'])}); "
                         f"remake it with 'otil demos{' --pixels' if obs == 'pixels' else ''}'")

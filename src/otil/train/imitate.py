@@ -63,8 +63,10 @@ class LoopRewarder:
         self.episodes += 1
         if self.syncs and self.episodes % self.period == 0:
             self.rewarder.sync(self.agent.encoder)
+        info = getattr(self.rewarder, "last_info", {})
+        self.metrics = {k: float(v) for k, v in info.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         if self.adversarial:
-            self.metrics = self.rewarder.update(next_obs)
+            self.metrics.update(self.rewarder.update(next_obs))
         return rewards
 
     def state_dict(self) -> dict[str, Any]:
@@ -133,11 +135,8 @@ def demo_stride(path: str, env: Any, env_id: str) -> int:
     return run // recorded
 
 
-def check_demos(demos: DemoSet, env: Any, env_id: str, obs: str) -> None:
-    """Demos must be of the run's environment and observation kind, and shaped as its observations."""
-    if demos.meta.get("env_id") != env_id:
-        raise DemoError(f"the demos are of {demos.meta.get('env_id')}, but the run is on {env_id}; "
-                        f"make demos for {env_id} with 'otil expert' and 'otil demos'")
+def check_demos(demos: DemoSet, env: Any, obs: str) -> None:
+    """Demo observations must be shaped as the run's (environment and kind are checked by load_demos)."""
     want = tuple(env.observation_space.shape)
     got = tuple(demos.observations[0].shape[1:])
     if got != want:
@@ -191,7 +190,7 @@ def imitate(
         env_kwargs=env_kwargs)
     demo_set = load_demos(demos, obs=obs, env_id=env_id, frame_stack=_frame_stack(env, env_id, obs),
                           stride=demo_stride(demos, env, env_id))
-    check_demos(demo_set, env, env_id, obs)
+    check_demos(demo_set, env, obs)
     setting = setting_of(env_id, obs)
     rewarder = make_method_rewarder(method, demo_set, agent=agent, setting=setting, device=device, seed=seed,
                                     overrides=reward_overrides)

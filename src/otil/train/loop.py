@@ -258,6 +258,8 @@ def train(
             tb.add_scalar("train/fps", step * repeat / max(wall, 1e-9), step * repeat)
             if reward_fn is not None:
                 tb.add_scalar("train/imitation_return", float(rewards.sum()), step * repeat)
+                for k, v in getattr(reward_fn, "metrics", {}).items():  # solver diagnostics, discriminator losses
+                    tb.add_scalar(f"rewarder/{k}", v, step * repeat)
             for k, v in metrics.items():
                 tb.add_scalar(f"agent/{k}", v, step * repeat)
             episode += 1
