@@ -38,14 +38,17 @@ def test_random_shift_keeps_shape_and_moves_at_most_four_pixels():
 
 
 def test_drqv2_pixels_smoke(tmp_path):
-    s = rl(env_id="dmc:cartpole_swingup", obs="pixels", out=str(tmp_path), frames=1200, hidden_dim=32,
-           seed_frames=600, eval_every=1200, eval_episodes=1, progress=False)
+    # action repeat 8 (125-step episodes) and batch 32 keep this a smoke run on one CPU core
+    s = rl(env_id="dmc:cartpole_swingup", obs="pixels", out=str(tmp_path), frames=2000, hidden_dim=32,
+           seed_frames=1000, eval_every=2000, eval_episodes=1, progress=False, env_kwargs={"action_repeat": 8},
+           agent_overrides={"batch_size": 32})
     assert np.isfinite(s["final_eval_return"]) and s["last_metrics"]["critic_loss"] >= 0
-    assert [r["frame"] for r in csv.DictReader(open(tmp_path / "eval.csv"))] == ["0", "1200"]
+    assert [r["frame"] for r in csv.DictReader(open(tmp_path / "eval.csv"))] == ["0", "2000"]
 
 
 def test_dqn_atari_smoke(tmp_path):
     # Breakout: random play ends a game in about 200 steps, so episodes reach replay quickly
+    # games cut at 4000 emulator frames: an untrained player may never serve the ball
     s = rl(env_id="atari:Breakout", out=str(tmp_path), frames=4000, hidden_dim=32, seed_frames=1000,
-           eval_every=100_000, eval_episodes=1, progress=False)
+           eval_every=100_000, eval_episodes=1, progress=False, env_kwargs={"max_episode_frames": 4000})
     assert s["frames"] == 4000 and "q_loss" in s["last_metrics"]

@@ -80,6 +80,7 @@ def rl(
     checkpoint_every: int = 50_000,
     resume: bool = False,
     env_kwargs: dict[str, Any] | None = None,
+    agent_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
@@ -90,13 +91,14 @@ def rl(
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
                                                        hidden_dim=hidden_dim, seed_frames=seed_frames, device=device,
-                                                       env_kwargs=env_kwargs)
+                                                       env_kwargs=env_kwargs, agent_overrides=agent_overrides)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every)
     os.makedirs(out, exist_ok=True)
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
-            "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {})}
+            "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
+            "agent_overrides": dict(agent_overrides or {})}
     if not resume:
         with open(os.path.join(out, "config.json"), "w") as f:
             json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
