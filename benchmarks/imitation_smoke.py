@@ -38,8 +38,8 @@ def row(name: str, s: dict) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--pixel-frames", type=int, default=6000)
-    p.add_argument("--atari-frames", type=int, default=8000)
+    p.add_argument("--pixel-frames", type=int, default=3000)
+    p.add_argument("--atari-frames", type=int, default=6000)
     p.add_argument("--device", default="cpu")
     a = p.parse_args()
     print(f"# imitation smoke runs, {date.today()}, {platform.machine()}, {os.cpu_count()} cores, "
@@ -49,7 +49,7 @@ def main() -> None:
         s = imitate(env_id="dmc:cartpole_swingup", obs="pixels", demos=os.path.join(ROOT, "data", "demos", "cartpole_swingup.npz"),
                     out=os.path.join(tmp, "pixels"), frames=a.pixel_frames, eval_every=a.pixel_frames, eval_episodes=1,
                     device=a.device, progress=False,
-                    agent_overrides={"hidden_dim": 256, "batch_size": 128, "seed_frames": a.pixel_frames // 3})
+                    agent_overrides={"hidden_dim": 256, "batch_size": 128, "seed_frames": 1000})
         print(row("otil, DMC pixels (DrQ-v2, hidden 256, batch 128)", s), flush=True)
         expert = os.path.join(tmp, "atari_expert")
         rl(env_id="atari:Pong", out=expert, frames=1000, seed_frames=1000, eval_every=10**9, eval_episodes=1,
