@@ -224,3 +224,25 @@ def test_dac_gradient_penalty_is_the_wgan_gp_term():
     x = dac.expert[:8]
     m = dac.train_on(expert=x, agent=-x)
     assert m["dac_grad_penalty"] == pytest.approx((5.0 - 1.0) ** 2, rel=1e-5)
+
+
+def test_loop_rewarder_syncs_the_target_encoder_every_p_episodes():
+    from types import SimpleNamespace
+
+    from otil.rewards import make_rewarder
+    from otil.train.imitate import LoopRewarder
+
+    demos = load_demos(SHIPPED_DEMOS).observations[:3]
+    agent = SimpleNamespace(encoder=torch.nn.Linear(5, 4))
+    rewarder = make_rewarder("otil", demos, encoder=agent.encoder, preprocessor="target_encoder", update_every=3)
+    loop = LoopRewarder(rewarder=rewarder, agent=agent)
+    target = rewarder.preprocessor.net
+    assert target is not agent.encoder  # a copy, not the live encoder
+    with torch.no_grad():
+        agent.encoder.weight.add_(1.0)  # the agent learns
+    versions = []
+    for _ in range(6):
+        loop(demos[0][1:])
+        versions.append(rewarder.preprocessor.version)
+    assert versions == [1, 1, 2, 2, 2, 3]  # synced after episodes 3 and 6
+    torch.testing.assert_close(target.weight, agent.encoder.weight)
