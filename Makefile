@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 TORCH ?= torch==2.13.0
 
-.PHONY: setup quickstart test test-all bench demos clean
+.PHONY: setup quickstart test test-all bench bench-imitation demos clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -29,6 +29,11 @@ bench: setup
 	$(BIN)/python benchmarks/rewarder.py
 	$(BIN)/pip install -q stable-baselines3
 	$(BIN)/python benchmarks/throughput.py
+
+# Sample efficiency of otil / pwil / dac / sil (3 seeds, about 50 min) and the pixel / Atari smoke runs.
+bench-imitation: setup
+	$(BIN)/python benchmarks/imitation.py --action-repeat 8 --frames 100000
+	$(BIN)/python benchmarks/imitation_smoke.py
 
 # Remake the shipped expert and demonstration set (about 30 min on 2 CPU cores).
 demos: setup
