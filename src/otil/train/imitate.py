@@ -123,9 +123,7 @@ def _frame_stack(env: Any, env_id: str, obs: str) -> int:
 
 def demo_stride(path: str, env: Any, env_id: str) -> int:
     """How many recorded demo steps make one step of the run (run action repeat / demos' action repeat)."""
-    import json as _json
-
-    meta = _json.loads(str(np.load(path, allow_pickle=False)["meta"])) if os.path.exists(path) else {}
+    meta = json.loads(str(np.load(path, allow_pickle=False)["meta"])) if os.path.exists(path) else {}
     default = {"dmc": 2, "atari": 4}.get(env_id.split(":", 1)[0], 1)
     recorded = int(meta.get("action_repeat") or default)
     run = int(getattr(env, "action_repeat", 1))
