@@ -129,6 +129,9 @@ def test_demo_stride_matches_a_larger_action_repeat():
     np.testing.assert_array_equal(sub.observations[0][10][:3], full.observations[0][32][-3:])
     with pytest.raises(DemoError, match="stride"):
         load_demos(SHIPPED_DEMOS, stride=0)
+    assert len(load_demos(SHIPPED_DEMOS, action_repeat=8).observations[0]) == 126  # recorded at 2: stride 4
+    with pytest.raises(DemoError, match=r"recorded at action repeat 2; the run's action repeat \(3\) must be a multiple"):
+        load_demos(SHIPPED_DEMOS, action_repeat=3)
 
 
 def test_otil_on_atari_with_pixel_only_demos(tmp_path):

@@ -136,7 +136,7 @@ def _stack(frames: np.ndarray, stack: int) -> np.ndarray:
 
 
 def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, frame_stack: int | None = None,
-               stride: int = 1) -> DemoSet:
+               stride: int = 1, action_repeat: int | None = None) -> DemoSet:
     """Load and validate a demo set; ``env_id``, when given, must match the file's.
 
     ``frame_stack``: frames per pixel observation (None: 4 for Atari, 3 for DMC, as the environments serve them).
@@ -145,7 +145,8 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
     as an agent with ``stride`` times the recorded action repeat would observe
     it (pixel stacks are rebuilt from the kept frames). Rewards are summed over
     each stride; actions keep the first of each stride (observation-only
-    imitation does not use them).
+    imitation does not use them). ``action_repeat``: the run's; the stride is
+    then action_repeat / the demos' recorded repeat, which must divide it.
     """
     if obs not in KINDS:
         raise DemoError(f"obs must be one of {', '.join(KINDS)}, got {obs!r}")
@@ -170,6 +171,12 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
     if obs not in meta["kinds"]:
         raise DemoError(f"{path} has no {obs} (it recorded {', '.join(meta['kinds'])}); "
                         f"remake it with 'otil demos{' --pixels' if obs == 'pixels' else ''}'")
+    if action_repeat is not None:
+        recorded = int(meta.get("action_repeat") or {"dmc": 2, "atari": 4}.get(str(meta["env_id"]).split(":")[0], 1))
+        if action_repeat % recorded:
+            raise DemoError(f"{path} was recorded at action repeat {recorded}; the run's action repeat "
+                            f"({action_repeat}) must be a multiple of it")
+        stride = action_repeat // recorded
     n = int(meta["num_demos"])
     if frame_stack is None:
         frame_stack = 4 if str(meta["env_id"]).startswith("atari:") else 3

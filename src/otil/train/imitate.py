@@ -121,18 +121,6 @@ def _frame_stack(env: Any, env_id: str, obs: str) -> int:
     return env.observation_space.shape[0] // (1 if env_id.startswith("atari:") else 3)
 
 
-def demo_stride(path: str, env: Any, env_id: str) -> int:
-    """How many recorded demo steps make one step of the run (run action repeat / demos' action repeat)."""
-    meta = json.loads(str(np.load(path, allow_pickle=False)["meta"])) if os.path.exists(path) else {}
-    default = {"dmc": 2, "atari": 4}.get(env_id.split(":", 1)[0], 1)
-    recorded = int(meta.get("action_repeat") or default)
-    run = int(getattr(env, "action_repeat", 1))
-    if run % recorded:
-        raise DemoError(f"the demos were recorded at action repeat {recorded}; the run's action repeat ({run}) "
-                        f"must be a multiple of it")
-    return run // recorded
-
-
 def check_demos(demos: DemoSet, env: Any, obs: str) -> None:
     """Demo observations must be shaped as the run's (environment and kind are checked by load_demos)."""
     want = tuple(env.observation_space.shape)
@@ -187,7 +175,7 @@ def imitate(
         env_id=env_id, obs=obs, frames=frames, seed=seed, device=device, agent_overrides=agent_overrides,
         env_kwargs=env_kwargs)
     demo_set = load_demos(demos, obs=obs, env_id=env_id, frame_stack=_frame_stack(env, env_id, obs),
-                          stride=demo_stride(demos, env, env_id))
+                          action_repeat=int(getattr(env, "action_repeat", 1)))
     check_demos(demo_set, env, obs)
     setting = setting_of(env_id, obs)
     rewarder = make_method_rewarder(method, demo_set, agent=agent, setting=setting, device=device, seed=seed,
