@@ -115,7 +115,7 @@ def summarize(runs: list[Run]) -> list[dict[str, Any]]:
             hits = [frames_to(r) for r in rs]
             reached = [h_ for h_ in hits if h_ is not None]
             row.update(expert_return=float(expert), normalized=float(nm), normalized_ci=float(nh),
-                       frames_to_90=[h_ for h_ in hits], reached_90=f"{len(reached)}/{len(rs)}",
+                       frames_to_90=hits, reached_90=f"{len(reached)}/{len(rs)}",
                        median_frames_to_90=float(np.median(reached)) if len(reached) == len(rs) else None)
         rows.append(row)
     return rows
