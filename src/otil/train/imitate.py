@@ -33,7 +33,7 @@ from otil.rewards import OVERRIDES, PRESETS, make_rewarder
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train.loop import LoopConfig, train
-from otil.train.run import build
+from otil.train.run import build, run_args
 
 METHODS = (*PRESETS, "dac")
 
@@ -215,11 +215,4 @@ def imitate(
 
 def resume_imitate(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
     """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with."""
-    path = os.path.join(run_dir, "config.json")
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{run_dir} has no config.json: not an otil run directory")
-    with open(path) as f:
-        cfg = json.load(f)
-    if cfg.get("command") != "train":
-        raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil train'")
-    return imitate(out=run_dir, progress=progress, resume=True, **cfg["args"])
+    return imitate(out=run_dir, progress=progress, resume=True, **run_args(run_dir, "train"))

@@ -110,16 +110,21 @@ def rl(
     return summary
 
 
-def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
-    """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with."""
+def run_args(run_dir: str, command: str) -> dict[str, Any]:
+    """The arguments an ``otil <command>`` run was started with (its config.json), checked to be of that command."""
     path = os.path.join(run_dir, "config.json")
     if not os.path.exists(path):
         raise FileNotFoundError(f"{run_dir} has no config.json: not an otil run directory")
     with open(path) as f:
         cfg = json.load(f)
-    if cfg.get("command") != "rl":
-        raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil rl'")
-    return rl(out=run_dir, progress=progress, resume=True, **cfg["args"])
+    if cfg.get("command") != command:
+        raise ValueError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil {command}'")
+    return cfg["args"]
+
+
+def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
+    """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with."""
+    return rl(out=run_dir, progress=progress, resume=True, **run_args(run_dir, "rl"))
 
 
 def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:
