@@ -2,7 +2,8 @@
 
 ``otil quickstart`` (the main job: imitation on the shipped demos),
 ``otil train`` (imitation, any method and override), ``otil eval``,
-``otil report``, ``otil rl`` / ``otil expert`` / ``otil demos`` (experts and
+``otil sweep`` (grids and the paper's suites, local or Ray), ``otil report``,
+``otil figure`` (Figures 2 and 3), ``otil rl`` / ``otil expert`` / ``otil demos`` (experts and
 their demonstrations), ``otil rewards-demo`` and ``otil presets`` (the
 rewarders on a toy task, and Table 1 as resolved).
 """
@@ -10,6 +11,7 @@ rewarders on a toy task, and Table 1 as resolved).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -212,12 +214,90 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from otil.experiments.report import report
+    from otil.experiments.report import report, report_sweep
+    from otil.experiments.sweep import MANIFEST
 
-    res = report(args.runs, args.out)
+    if args.sweep and args.runs:
+        raise SystemExit("otil report: give SWEEP_DIR or --runs, not both")
+    if args.sweep:
+        if not os.path.exists(os.path.join(args.sweep, MANIFEST)):
+            raise FileNotFoundError(f"{args.sweep} is not a sweep directory (no {MANIFEST}); for run directories "
+                                    "use otil report --runs DIR ...")
+        res = report_sweep(args.sweep, args.out)
+        print(res["markdown"])
+        print(f"wrote {len(res['files'])} files under {res['out']}")
+        return 0
+    if not args.runs:
+        raise SystemExit("otil report: give SWEEP_DIR or --runs RUN_DIR ...")
+    res = report(args.runs, args.out or "report")
     print(res["table"])
     print(f"\n{res['runs']} runs; wrote " + ", ".join(res["files"]))
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from otil.experiments import sweep as sw
+
+    engine = dict(engine=args.engine, workers=args.workers, threads=args.threads_per_run, address=args.address,
+                  cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress)
+    if args.resume:
+        res = sw.resume(args.resume, **engine)
+    else:
+        if not args.out:
+            raise SystemExit("otil sweep: --out SWEEP_DIR is required (or --resume SWEEP_DIR)")
+        demos: str | dict[str, str] | None = args.demos[0] if args.demos and len(args.demos) == 1 and "=" not in args.demos[0] else None
+        if args.demos and demos is None:
+            demos = dict(d.split("=", 1) for d in args.demos if "=" in d)
+        defaults: dict = {k: v for k, v in (("eval_every", args.eval_every), ("eval_episodes", args.eval_episodes),
+                                            ("checkpoint_every", args.checkpoint_every),
+                                            ("action_repeat", args.action_repeat), ("device", args.device)) if v is not None}
+        agent = {}
+        for kv in args.agent or []:
+            key, sep, val = kv.partition("=")
+            if not sep:
+                raise SystemExit(f"otil sweep: --agent takes KEY=VALUE, got {kv!r}")
+            agent[key.replace("-", "_")] = _value(val)
+        defaults["agent_overrides"] = agent
+        seeds = _seeds(args.seeds) if args.seeds and not args.seeds.isdigit() else (int(args.seeds) if args.seeds else None)
+        tasks = [t for part in args.tasks or [] for t in part.split(",") if t]
+        res = sw.sweep(args.out, grid=args.grid or [], suites=args.suite, tasks=tasks or None, frames=args.frames,
+                       seeds=seeds, demos=demos, defaults=defaults, dry_run=args.dry_run, **engine)
+        if args.dry_run:
+            for cid in res["planned"]:
+                print(cid)
+            print(f"{len(res['planned'])} cells planned under {args.out} (nothing run: --dry-run)")
+            return 0
+    c = res["counts"]
+    out = res["out"]
+    print(f"sweep {out}: {c['done']} done, {c['failed']} failed, {c['interrupted']} interrupted, "
+          f"{c['pending']} not started ({res['wall_s']:.0f} s)")
+    for cid in res["cells"]["failed"]:
+        print(f"  failed: {cid}: see {os.path.join(out, 'cells', cid, 'error.txt')}")
+    if res["stopped"] or c["interrupted"] or c["pending"]:
+        print(f"continue with: otil sweep --resume {out}")
+        return 130
+    print(f"report: otil report {out}")
+    return 1 if c["failed"] else 0
+
+
+def _figure(args: argparse.Namespace) -> int:
+    from otil.experiments import figures
+
+    if args.number == "2":
+        if not args.run:
+            raise SystemExit("otil figure 2: --run RUN_DIR is required (a run of otil train from states)")
+        res = figures.figure2(args.run, args.out or "figure2.png")
+        print(f"sigma_min in [{res['std_min'][0]:.3g}, {res['std_min'][1]:.3g}], sigma_max in "
+              f"[{res['std_max'][0]:.3g}, {res['std_max'][1]:.3g}] over {res['points']} episodes; wrote {res['plot']}")
+    else:
+        res = figures.figure3(args.out or "figure3.png")
+        print("mean-aggregated OT reward (sq. Euclidean cost, EMD, identity squashing; Prop. 3):")
+        for name, r in res["rewards"].items():
+            print(f"  {name:11s} {r:8.3f}")
+        print(f"the barycenter scores best yet stays within radius {res['barycenter_radius']:.2f} of the origin, "
+              f"unlike every demo (radius 1); wrote {res['plot']}")
+    return 0
+
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -328,13 +408,66 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--video", metavar="MP4", help="write the first episode to this mp4 file")
     ev.add_argument("--device", default="cpu", help="torch device")
     ev.set_defaults(func=_eval)
-    rp = sub.add_parser("report", help="learning curves and expert-normalised returns of runs",
+    rp = sub.add_parser("report", help="figures and tables of a sweep, or of run directories",
                         description="Group runs by task and method and draw learning curves (mean, 90%% confidence "
-                        "band across seeds; Figures 4-6), expert-normalised final returns (Figures 7-12), and a "
-                        "Markdown table with frames to 90%% of the expert.")
-    rp.add_argument("--runs", nargs="+", required=True, help="run directories, or directories holding runs")
-    rp.add_argument("--out", default="report", help="output directory (default ./report)")
+                        "band across seeds; Figures 4-6), expert-normalised final returns (Figures 7-12), a "
+                        "Markdown table with frames to 90%% of the expert, and across tasks the interquartile mean "
+                        "with a 95%% stratified bootstrap interval (Agarwal et al. 2021). Given a sweep directory, "
+                        "one figure per suite, with the suite's labels.")
+    rp.add_argument("sweep", nargs="?", metavar="SWEEP_DIR", help="a directory made by 'otil sweep'")
+    rp.add_argument("--runs", nargs="+", help="run directories, or directories holding runs (instead of SWEEP_DIR)")
+    rp.add_argument("--out", default=None, help="output directory (default SWEEP_DIR/report, or ./report for --runs)")
     rp.set_defaults(func=_report)
+    sw = sub.add_parser(
+        "sweep", help="a grid of 'otil train' runs, or a paper suite, on this machine or a Ray cluster",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run a grid of imitation runs, one run directory per cell under --out, with a manifest of "
+        "every cell's state. Rerunning the same command (or --resume) skips finished cells, resumes "
+        "interrupted ones from their checkpoints and retries failed ones. Ctrl-C stops every run at its next "
+        "episode end with a checkpoint. Suites (--suite) are the paper's figures: states (Fig. 4), pixels "
+        "(Fig. 5), atari (Fig. 6), cost (Fig. 7), preprocessing (Fig. 8), pixel-encoding (Fig. 9), solver "
+        "(Fig. 10), top-k (Fig. 11), squashing (Fig. 12).",
+        epilog="examples:\n"
+        "  otil sweep --out sweeps/main --grid method=otil,pwil,dac seed=0-9 env=dmc:cartpole_swingup,dmc:walker_walk\n"
+        "  otil sweep --out sweeps/fig7 --suite cost --tasks dmc:cartpole_swingup --seeds 3 --frames 100000\n"
+        "  otil sweep --out sweeps/fig4 --suite states --engine ray --address auto --gpus-per-run 0.25 --device cuda\n"
+        "  otil sweep --resume sweeps/fig7 && otil report sweeps/fig7\n"
+        "grid keys: env, obs, method, seed, frames, demos, action_repeat, eval_every, any rewarder override\n"
+        "  (cost, top_k, squash, ...), hidden_dim, lr, batch_size, seed_frames, agent.NAME; values V1,V2 or A-B.")
+    sw.add_argument("--out", help="sweep directory")
+    sw.add_argument("--resume", metavar="SWEEP_DIR", help="run every unfinished cell of this sweep")
+    sw.add_argument("--grid", nargs="+", metavar="KEY=V1,V2", help="the grid (with --suite: multiplies each suite cell)")
+    sw.add_argument("--suite", action="append", help="a paper suite (repeatable): " + ", ".join(
+        ("states", "pixels", "atari", "cost", "preprocessing", "pixel-encoding", "solver", "top-k", "squashing")))
+    sw.add_argument("--tasks", nargs="+", help="only these environments (comma or space separated)")
+    sw.add_argument("--frames", type=int, help="frames per run (replaces the suite's budgets)")
+    sw.add_argument("--seeds", help="number of seeds (3) or a list (0-2, 0,4)")
+    sw.add_argument("--demos", nargs="+", help="demo file, directory of <task>.npz, or ENV=FILE pairs "
+                    "(default: data/demos/<task>.npz)")
+    sw.add_argument("--eval-every", type=int, help="frames between evaluations (default 10000)")
+    sw.add_argument("--eval-episodes", type=int, help="episodes per evaluation (default 5)")
+    sw.add_argument("--checkpoint-every", type=int, help="frames between checkpoints (default 50000)")
+    sw.add_argument("--action-repeat", type=int, help="frames per agent step for every cell")
+    sw.add_argument("--agent", action="append", metavar="KEY=VALUE", help="a backbone setting for every cell")
+    sw.add_argument("--device", help="torch device of every run (cpu, cuda)")
+    sw.add_argument("--engine", choices=["local", "ray"], default="local",
+                    help="local: a process pool on this machine (default); ray: a Ray cluster")
+    sw.add_argument("--workers", type=int, help="local: runs at a time (default: CPU cores / --cpus-per-run)")
+    sw.add_argument("--threads-per-run", type=int, help="torch threads per run (default: cores / workers)")
+    sw.add_argument("--address", help="ray: address of a running cluster (default: start a local one)")
+    sw.add_argument("--cpus-per-run", type=float, default=1, help="CPUs per run (default 1)")
+    sw.add_argument("--gpus-per-run", type=float, default=0, help="ray: GPUs per run; fractions share a GPU")
+    sw.add_argument("--dry-run", action="store_true", help="list the cells and stop")
+    sw.add_argument("--no-progress", action="store_true", help="one line per finished cell instead of a bar")
+    sw.set_defaults(func=_sweep)
+    fg = sub.add_parser("figure", help="the paper's analysis figures: 2 (sigma of agent rollouts), 3 (barycenter)",
+                        description="Figure 2: min and max standard deviation of agent rollouts during training, "
+                        "as logged by the rolling preprocessor of a run (--run). Figure 3: the barycenter of four "
+                        "linear trajectories, which maximises the mean-aggregated reward (Prop. 3).")
+    fg.add_argument("number", choices=["2", "3"], help="figure number")
+    fg.add_argument("--run", help="figure 2: run directory of an otil train run from states")
+    fg.add_argument("--out", help="PNG path (default figureN.png)")
+    fg.set_defaults(func=_figure)
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)
@@ -356,7 +489,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except (DemoError, EnvError, OTInputError, RewarderInputError, FileNotFoundError, ValueError) as exc:
+    except (DemoError, EnvError, OTInputError, RewarderInputError, FileNotFoundError, ValueError) as exc:  # SweepError too
         print(f"otil {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

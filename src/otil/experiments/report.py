@@ -10,12 +10,20 @@ aggregated as the paper's figures do:
 - expert-normalised final returns (Figures 7-12): final return / mean demo
   return, per seed, with the same 90% interval;
 - frames to 90% of the expert: per seed, the first evaluation at or above
-  0.9 x expert return; a seed that never gets there counts as not reached.
+  0.9 x expert return; a seed that never gets there counts as not reached;
+- across tasks (Agarwal et al. 2021): the interquartile mean (IQM) of the
+  expert-normalised final returns of all runs of a method, the mean of the
+  middle 50% of the pooled scores, with a 95% stratified bootstrap interval
+  (runs resampled with replacement within each task).
+
+``otil report SWEEP_DIR`` does all of it per group of a sweep (each suite's
+figure, with its variants' labels), see :func:`report_sweep`.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 from collections import defaultdict
@@ -219,3 +227,144 @@ def report(paths: list[str], out: str) -> dict[str, Any]:
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(rows, f, indent=2)
     return {"rows": rows, "table": table, "files": files, "runs": len(runs)}
+
+
+# -- robust aggregates across tasks (Agarwal et al. 2021) ---------------------------------------------------
+# Written here rather than taken from the rliable package: rliable 1.2 imports arch, whose current
+# release fails to import with pandas 3 (and the pair brings pandas, seaborn and statsmodels for
+# twenty lines of numpy). The definitions are rliable's: IQM = scipy.stats.trim_mean(scores, 0.25)
+# over all runs and tasks; CIs are percentile intervals of the stratified bootstrap.
+
+def iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Interquartile mean: the mean of the scores between the 25th and 75th percentiles (25% cut each side)."""
+    from scipy import stats
+
+    x = np.asarray(scores, dtype=float)
+    return stats.trim_mean(x.ravel() if axis is None else x, 0.25, axis=axis)
+
+
+def stratified_bootstrap_ci(per_task: list[np.ndarray], *, reps: int = 5000, level: float = 0.95,
+                            seed: int = 0) -> tuple[float, float]:
+    """Percentile interval of the IQM when each task's runs are resampled with replacement.
+
+    ``per_task``: one array of scores (one per run) for each task; tasks may have different run counts.
+    """
+    rng = np.random.default_rng(seed)
+    samples = [np.asarray(s, dtype=float)[rng.integers(0, len(s), size=(reps, len(s)))] for s in per_task]
+    stats_ = iqm(np.concatenate(samples, axis=1), axis=1)
+    lo, hi = np.percentile(stats_, [50 * (1 - level), 50 * (1 + level)])
+    return float(lo), float(hi)
+
+
+def aggregate(runs: list[Run], *, reps: int = 5000, seed: int = 0) -> list[dict[str, Any]]:
+    """Per method, over every task with an expert return: IQM of normalised final returns and its 95% CI."""
+    scores: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in runs:
+        if r.expert_return:
+            scores[r.method][r.env_id].append(r.final / r.expert_return)
+    rows = []
+    for method, by_task in sorted(scores.items()):
+        per_task = [np.array(v) for _, v in sorted(by_task.items())]
+        pooled = np.concatenate(per_task)
+        lo, hi = stratified_bootstrap_ci(per_task, reps=reps, seed=seed)
+        rows.append({"method": method, "tasks": len(per_task), "runs": int(len(pooled)), "iqm": float(iqm(pooled)),
+                     "iqm_ci": [lo, hi], "mean": float(pooled.mean()), "median": float(np.median(pooled))})
+    return rows
+
+
+def plot_aggregate(rows: list[dict[str, Any]], path: str, *, title: str | None = None) -> str:
+    """rliable-style interval plot: the IQM of each method with its 95% stratified bootstrap interval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 0.5 + 0.45 * len(rows)))
+    for i, r in enumerate(rows):
+        lo, hi = r["iqm_ci"]
+        ax.plot([lo, hi], [i, i], lw=6, alpha=0.5, solid_capstyle="butt")
+        ax.plot([r["iqm"]], [i], "k|", ms=14)
+    ax.set_yticks(range(len(rows)), [r["method"] for r in rows])
+    ax.axvline(1.0, color="k", ls="--", lw=1)
+    ax.set_xlabel("IQM of final return / expert return (95% CI)")
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def markdown_aggregate(rows: list[dict[str, Any]]) -> str:
+    lines = ["| method | tasks | runs | IQM (95% CI) | mean | median |", "|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lo, hi = r["iqm_ci"]
+        lines.append(f"| {r['method']} | {r['tasks']} | {r['runs']} | {r['iqm']:.2f} [{lo:.2f}, {hi:.2f}] | "
+                     f"{r['mean']:.2f} | {r['median']:.2f} |")
+    return "\n".join(lines)
+
+
+def sweep_runs(sweep_dir: str) -> dict[str, dict[str, Any]]:
+    """Each group of a sweep: its figure, description, the finished runs (labelled as in its figure), and
+    how many of its cells have not finished."""
+    from otil.experiments.sweep import load_manifest
+
+    manifest = load_manifest(sweep_dir)
+    out: dict[str, dict[str, Any]] = {}
+    for name, g in manifest["groups"].items():
+        runs, unfinished = [], 0
+        for cid, label in g["members"]:
+            cell = manifest["cells"][cid]
+            run = _load(os.path.join(sweep_dir, cell["dir"])) if cell["state"] == "done" else None
+            if run is None:
+                unfinished += 1
+                continue
+            runs.append(dataclasses.replace(run, method=label))
+        out[name] = {"figure": g.get("figure"), "description": g.get("description", ""), "runs": runs,
+                     "unfinished": unfinished, "cells": len(g["members"])}
+    return out
+
+
+def report_sweep(sweep_dir: str, out: str | None = None) -> dict[str, Any]:
+    """Each group's figure of a sweep: ``<out>/<group>/{curves,normalized,iqm}.png`` and one ``summary.md``.
+
+    ``out`` defaults to ``SWEEP_DIR/report``. Cells that have not finished are
+    left out (and counted), so a report can be drawn while the sweep runs.
+    """
+    out = out or os.path.join(sweep_dir, "report")
+    os.makedirs(out, exist_ok=True)
+    groups = sweep_runs(sweep_dir)
+    doc = [f"# otil sweep report\n\nSweep: {os.path.abspath(sweep_dir)}\n"]
+    files, result = [], {}
+    for name, g in groups.items():
+        head = f"## {name}" + (f" ({g['figure']})" if g["figure"] else "")
+        doc.append(f"{head}\n\n{g['description']}\n")
+        if g["unfinished"]:
+            doc.append(f"{g['unfinished']} of {g['cells']} cells have not finished and are left out.\n")
+        if not g["runs"]:
+            doc.append("No finished runs yet.\n")
+            continue
+        gdir = os.path.join(out, name)
+        os.makedirs(gdir, exist_ok=True)
+        rows = summarize(g["runs"])
+        gfiles = [plot_curves(g["runs"], os.path.join(gdir, "curves.png"), title=head.lstrip("# "))]
+        table = markdown(rows)
+        agg = aggregate(g["runs"])
+        if agg:
+            gfiles.append(plot_normalized(g["runs"], os.path.join(gdir, "normalized.png")))
+            gfiles.append(plot_aggregate(agg, os.path.join(gdir, "iqm.png"), title=head.lstrip("# ")))
+        doc += [f"![learning curves]({name}/curves.png)\n"]
+        doc += [f"![normalised returns]({name}/normalized.png)\n", f"![IQM]({name}/iqm.png)\n"] if agg else []
+        doc += [table + "\n"]
+        if agg:
+            doc += ["Across tasks: interquartile mean of the expert-normalised final returns, 95% stratified "
+                    "bootstrap interval.\n", markdown_aggregate(agg) + "\n"]
+        files += gfiles
+        result[name] = {"rows": rows, "aggregate": agg, "table": table, "files": gfiles}
+    doc.append("Curve bands and ± are 90% Student-t confidence intervals across seeds (as the paper's figures).\n")
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("\n".join(doc))
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump({k: {"rows": v["rows"], "aggregate": v["aggregate"]} for k, v in result.items()}, f, indent=2)
+    files += [os.path.join(out, "summary.md"), os.path.join(out, "summary.json")]
+    return {"groups": result, "files": files, "markdown": "\n".join(doc), "out": out}

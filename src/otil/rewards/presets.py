@@ -69,6 +69,40 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
     return {**common, "preprocessor": "identity", "cost": "euclidean", "solver": solver, "aggregate": "mean", "num_demos": 1}
 
 
+def resolve_config(preset: str, *, pixels: bool, setting: str | None = None,
+                   overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``preset``'s Table 1 / Table 2 choices with ``overrides`` applied and checked.
+
+    Everything a rewarder's configuration can get wrong without seeing the
+    demos (names, values, combinations) raises here, so a sweep can check its
+    cells before it launches any.
+    """
+    overrides = dict(overrides or {})
+    unknown = sorted(set(overrides) - set(OVERRIDES))
+    if unknown:
+        raise RewarderInputError(f"unknown override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
+    resolved = preset_defaults(preset, pixels=pixels, setting=setting)
+    for name, value in overrides.items():
+        if value is None and name in ("eps", "num_demos", "subsample", "max_iter", "tol"):
+            resolved[name] = None
+            continue
+        if name in _CHOICES and value not in _CHOICES[name]:
+            raise RewarderInputError(f"unknown {name} {value!r}; valid: {', '.join(_CHOICES[name])}")
+        if name in ("top_k", "num_demos", "update_every", "subsample", "max_iter"):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise RewarderInputError(f"{name} must be an integer >= 1, got {value!r}")
+        if name in ("scale", "beta", "eps", "tol"):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise RewarderInputError(f"{name} must be a positive number, got {value!r}")
+            value = float(value)
+        resolved[name] = value
+    if "top_k" in overrides and resolved["aggregate"] != "topk":
+        raise RewarderInputError(f"top_k only applies to aggregate='topk', but aggregate is {resolved['aggregate']!r}")
+    if resolved["solver"] in GROMOV_SOLVERS and resolved["aggregate"] == "concat":
+        raise RewarderInputError("aggregate='concat' mixes demos into one measure; use mean, argmax or topk with Gromov solvers")
+    return resolved
+
+
 def make_rewarder(
     preset: str,
     demos: Any,
@@ -98,30 +132,8 @@ def make_rewarder(
         RewarderInputError: unknown preset, override name or value (the
             message lists the valid ones), or demonstrations it cannot use.
     """
-    unknown = sorted(set(overrides) - set(OVERRIDES))
-    if unknown:
-        raise RewarderInputError(f"unknown override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
     arrays = _demo_arrays(demos)
-    pixels = arrays[0].ndim == 4
-    resolved = preset_defaults(preset, pixels=pixels, setting=setting)
-    for name, value in overrides.items():
-        if value is None and name in ("eps", "num_demos", "subsample", "max_iter", "tol"):
-            resolved[name] = None
-            continue
-        if name in _CHOICES and value not in _CHOICES[name]:
-            raise RewarderInputError(f"unknown {name} {value!r}; valid: {', '.join(_CHOICES[name])}")
-        if name in ("top_k", "num_demos", "update_every", "subsample", "max_iter"):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise RewarderInputError(f"{name} must be an integer >= 1, got {value!r}")
-        if name in ("scale", "beta", "eps", "tol"):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise RewarderInputError(f"{name} must be a positive number, got {value!r}")
-            value = float(value)
-        resolved[name] = value
-    if "top_k" in overrides and resolved["aggregate"] != "topk":
-        raise RewarderInputError(f"top_k only applies to aggregate='topk', but aggregate is {resolved['aggregate']!r}")
-    if resolved["solver"] in GROMOV_SOLVERS and resolved["aggregate"] == "concat":
-        raise RewarderInputError("aggregate='concat' mixes demos into one measure; use mean, argmax or topk with Gromov solvers")
+    resolved = resolve_config(preset, pixels=arrays[0].ndim == 4, setting=setting, overrides=overrides)
     n_demos = min(len(arrays), resolved["num_demos"] or len(arrays))
     if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:
         raise RewarderInputError(f"top_k must be between 1 and the number of demos ({n_demos}), got {resolved['top_k']}")

@@ -132,7 +132,9 @@ class Rewarder:
     with ``obs`` of shape ``(T, d)`` or ``(T, C, H, W)``; get a float32 numpy
     array ``(T,)``. ``last_info`` describes the last call: ``chosen`` (demo
     indices aggregated), ``costs`` (per-demo OT costs), ``iterations`` and
-    ``marginal_error`` (solver diagnostics), ``converged``.
+    ``marginal_error`` (solver diagnostics), ``converged``; with rolling agent
+    standard-scaling also ``std_min`` / ``std_max``, the extremes of the
+    current sigma (Figure 2).
     """
 
     def __init__(
@@ -253,6 +255,9 @@ class Rewarder:
             "marginal_error": float(info.marginal_error.max()),
             "converged": info.converged,
         }
+        history = getattr(self.preprocessor, "std_history", None)
+        if history:  # rolling agent statistics: Figure 2's sigma_min and sigma_max
+            self.last_info["std_min"], self.last_info["std_max"] = history[-1][1], history[-1][2]
         return rewards.cpu().numpy().astype(np.float32)
 
     # -- hooks for the training loop --------------------------------------

@@ -1,0 +1,233 @@
+"""otil sweep: grids and suites on the local engine and on a real local Ray instance; resume, failures, report."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from otil.cli import main
+from otil.experiments import sweep as sw
+from otil.experiments.report import report_sweep
+from otil.experiments.suites import SUITES, suite_cells
+from otil.train.quickstart import SHIPPED_DEMOS
+
+ENV = "dmc:cartpole_swingup"
+TINY = dict(eval_every=1000, eval_episodes=1, checkpoint_every=1000,
+            agent_overrides={"hidden_dim": 32, "seed_frames": 500, "batch_size": 64})
+
+
+def states(manifest):
+    return {cid: c["state"] for cid, c in manifest["cells"].items()}
+
+
+@pytest.fixture(scope="module")
+def cost_sweep(tmp_path_factory):
+    """Figure 7's suite shrunk to one task, one seed, 1000 frames: two cells on the local engine."""
+    out = str(tmp_path_factory.mktemp("sweep") / "fig7")
+    res = sw.sweep(out, suites=["cost"], tasks=[ENV], seeds=1, frames=1000, defaults=TINY, progress=False)
+    return out, res
+
+
+def test_local_engine_runs_every_cell_in_its_own_run_directory(cost_sweep):
+    out, res = cost_sweep
+    assert res["counts"]["done"] == 2 and res["counts"]["failed"] == 0
+    m = sw.load_manifest(out)
+    assert set(states(m).values()) == {"done"}
+    labels = sorted(label for _, label in m["groups"]["cost"]["members"])
+    assert labels == ["cosine", "euclidean"] and m["groups"]["cost"]["figure"] == "Figure 7"
+    for cell in m["cells"].values():
+        run_dir = os.path.join(out, cell["dir"])
+        cfg = json.load(open(os.path.join(run_dir, "config.json")))
+        assert cfg["args"]["frames"] == 1000 and cfg["args"]["seed"] == 0
+        assert cfg["rewarder"]["cost"] == cell["params"]["reward_overrides"].get("cost", "cosine")
+        assert cell["attempts"] == 1 and cell["final_return"] is not None
+
+
+def test_rerunning_the_same_sweep_runs_nothing(cost_sweep):
+    out, _ = cost_sweep
+    before = {cid: os.path.getmtime(os.path.join(out, c["dir"], "summary.json"))
+              for cid, c in sw.load_manifest(out)["cells"].items()}
+    t = time.time()
+    res = sw.sweep(out, suites=["cost"], tasks=[ENV], seeds=1, frames=1000, defaults=TINY, progress=False)
+    assert time.time() - t < 5 and res["counts"]["done"] == 2
+    after = sw.load_manifest(out)["cells"]
+    assert all(c["attempts"] == 1 for c in after.values())
+    assert before == {cid: os.path.getmtime(os.path.join(out, c["dir"], "summary.json")) for cid, c in after.items()}
+
+
+def test_report_of_a_sweep_draws_each_suite_with_its_labels(cost_sweep, tmp_path, capsys):
+    out, _ = cost_sweep
+    assert main(["report", out, "--out", str(tmp_path / "rep")]) == 0
+    text = (tmp_path / "rep" / "summary.md").read_text()
+    assert "## cost (Figure 7)" in text and "| cosine |" in text and "| euclidean |" in text
+    assert "IQM (95% CI)" in text
+    for f in ("curves.png", "normalized.png", "iqm.png"):
+        assert (tmp_path / "rep" / "cost" / f).stat().st_size > 1000
+    agg = json.load(open(tmp_path / "rep" / "summary.json"))["cost"]["aggregate"]
+    assert {a["method"] for a in agg} == {"cosine", "euclidean"} and all(a["runs"] == 1 for a in agg)
+
+
+def test_figure2_reads_the_rolling_statistics_of_a_run(cost_sweep, tmp_path, capsys):
+    out, _ = cost_sweep
+    cell = next(c for c in sw.load_manifest(out)["cells"].values() if not c["params"]["reward_overrides"])
+    assert main(["figure", "2", "--run", os.path.join(out, cell["dir"]), "--out", str(tmp_path / "f2.png")]) == 0
+    assert (tmp_path / "f2.png").stat().st_size > 1000
+    assert "sigma_min in" in capsys.readouterr().out
+
+
+def test_same_experiment_same_cell_and_default_overrides_are_dropped():
+    a = sw.normalize({"env_id": ENV, "method": "otil", "reward_overrides": {"top_k": 3, "cost": "cosine"}},
+                     defaults={"frames": 1000}, demos=None)
+    b = sw.normalize({"env_id": ENV, "method": "otil"}, defaults={"frames": 1000}, demos=None)
+    assert a["reward_overrides"] == {} and sw.cell_id(a) == sw.cell_id(b)
+    c = sw.normalize({"env_id": ENV, "method": "otil", "reward_overrides": {"top_k": 1}}, defaults={"frames": 1000},
+                     demos=None)
+    d = sw.normalize({"env_id": ENV, "method": "otil"}, defaults={"frames": 2000}, demos=None)
+    assert len({sw.cell_id(x) for x in (a, c, d)}) == 3 and "top_k=1" in sw.cell_id(c)
+
+
+def test_grid_parsing_and_expansion():
+    g = sw.parse_grid(["method=otil,pwil", "seed=0-2", "env=dmc:cartpole_swingup", "top-k=1,3", "agent.tau=0.01"])
+    assert g["seed"] == [0, 1, 2] and g["top_k"] == [1, 3] and g["env_id"] == [ENV]
+    cells = sw.expand(g)
+    assert len(cells) == 12
+    params, label = cells[0]
+    assert params["reward_overrides"] == {"top_k": 1} and params["agent_overrides"] == {"tau": 0.01}
+    assert label == "otil top_k=1"  # seeds and envs are not part of a label; varied overrides are
+    # every suite lists tasks, budgets and seeds, and shrinks
+    for name, s in SUITES.items():
+        assert s.tasks and s.variants and s.seeds in (5, 10), name
+    assert len(suite_cells("top-k", tasks=[ENV], seeds=2, frames=5000)) == 5 * 2
+    assert len(suite_cells("states")) == 8 * 4 * 10
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--grid", "cots=euclidean", "env=dmc:cartpole_swingup"], "unknown grid key 'cots'"),
+    (["--grid", "cost=manhattan", "env=dmc:cartpole_swingup"], "unknown cost 'manhattan'; valid: cosine"),
+    (["--grid", "method=bc", "env=dmc:cartpole_swingup"], "unknown method 'bc'; valid: otil"),
+    (["--grid", "method=dac", "cost=euclidean", "env=dmc:cartpole_swingup"], "do not apply to dac"),
+    (["--suite", "cost", "--tasks", "dmc:walker_walk"], "no demonstrations for dmc:walker_walk"),
+    (["--suite", "figure-99"], "unknown suite 'figure-99'; valid: states"),
+    (["--grid", "method=otil"], "environment id None must look like PREFIX:NAME"),
+    (["--grid", "env=dmc:cartpole_swingup", "obs=pixels", "--demos", "{bad}"], "no demonstrations"),
+])
+def test_bad_sweeps_fail_before_any_cell_runs(tmp_path, capsys, argv, message):
+    out = tmp_path / "s"
+    rc = main(["sweep", "--out", str(out), *[a.replace("{bad}", str(tmp_path / "none.npz")) for a in argv]])
+    assert rc == 2 and message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_pixel_cells_need_demos_with_pixels(tmp_path):
+    from otil.data import load_demos, save_demos
+
+    d = load_demos(SHIPPED_DEMOS)
+    path = str(tmp_path / "states_only.npz")
+    save_demos(path, env_id=ENV, states=d.observations, actions=d.actions, rewards=d.rewards)
+    assert sw.normalize({"env_id": ENV}, defaults={"frames": 1000}, demos=path)["demos"] == path
+    with pytest.raises(sw.SweepError, match="has no pixels"):
+        sw.normalize({"env_id": ENV, "obs": "pixels"}, defaults={"frames": 1000}, demos=path)
+
+
+def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path, capsys):
+    out = str(tmp_path / "s")
+    # agent.bogus passes the sweep's checks (any backbone setting is allowed by name) and fails in the run;
+    # with one worker it runs first, and the good cell still runs after it
+    bad = {"env_id": ENV, "frames": 1000, "agent_overrides": {"bogus": 1}}
+    _, ids = sw.plan(out, [(bad, "bad", "grid"), ({"env_id": ENV, "frames": 1000}, "good", "grid")], defaults=TINY)
+    res = sw.run(out, workers=1, progress=False)
+    assert res["counts"]["failed"] == 1 and res["counts"]["done"] == 1
+    m = sw.load_manifest(out)
+    failed = m["cells"][ids[0]]
+    assert failed["state"] == "failed" and "bogus" in failed["error"] and m["cells"][ids[1]]["state"] == "done"
+    assert "Traceback" in open(os.path.join(out, failed["dir"], "error.txt")).read()
+    # a rerun tries the failed cell again (and only it); the CLI names it and exits non-zero
+    assert main(["sweep", "--resume", out, "--no-progress"]) == 1
+    text = capsys.readouterr().out
+    assert f"failed: {ids[0]}" in text and "1 cell(s) to run, 1 finished already" in text
+    assert sw.load_manifest(out)["cells"][ids[0]]["attempts"] == 2
+
+
+def _sweep_process(out, *extra):
+    cmd = [sys.executable, "-m", "otil.cli", "sweep", "--out", out, "--grid", f"env={ENV}", "seed=0-2",
+           "--frames", "3000", "--eval-every", "1000", "--eval-episodes", "1", "--checkpoint-every", "1000",
+           "--agent", "hidden_dim=32", "--agent", "seed_frames=500", "--agent", "batch_size=64",
+           "--workers", "1", "--no-progress", *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait(pred, timeout=240):
+    t = time.time()
+    while not pred():
+        assert time.time() - t < timeout, "timed out"
+        time.sleep(0.2)
+
+
+def test_stop_mid_sweep_then_resume_skips_finished_and_resumes_interrupted(tmp_path):
+    out = str(tmp_path / "s")
+    proc = _sweep_process(out)
+    manifest = os.path.join(out, sw.MANIFEST)
+
+    def one_done_and_one_past_a_checkpoint():
+        if not os.path.exists(manifest):
+            return False
+        m = sw.load_manifest(out)
+        running = [c for c in m["cells"].values() if c["state"] == "running"]
+        return ("done" in states(m).values() and running
+                and os.path.exists(os.path.join(out, running[0]["dir"], "checkpoint.pt")))
+
+    _wait(one_done_and_one_past_a_checkpoint)
+    proc.send_signal(signal.SIGINT)  # Ctrl-C
+    text = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 130, text
+    assert "continue with: otil sweep --resume" in text
+    m = sw.load_manifest(out)
+    assert sorted(states(m).values()) == ["done", "interrupted", "pending"]
+    done = next(c for c in m["cells"].values() if c["state"] == "done")
+    interrupted = next(c for c in m["cells"].values() if c["state"] == "interrupted")
+    done_mtime = os.path.getmtime(os.path.join(out, done["dir"], "summary.json"))
+    stopped_at = json.load(open(os.path.join(out, interrupted["dir"], "summary.json")))["frames"]
+    assert 0 < stopped_at < 3000
+
+    res = sw.resume(out, progress=False, workers=2)
+    assert res["counts"]["done"] == 3
+    m = sw.load_manifest(out)
+    assert os.path.getmtime(os.path.join(out, done["dir"], "summary.json")) == done_mtime  # not rerun
+    assert m["cells"][next(k for k, c in m["cells"].items() if c["dir"] == done["dir"])]["attempts"] == 1
+    log = open(os.path.join(out, interrupted["dir"], "log.txt")).read()
+    assert "resuming" in log
+    frames = [int(r.split(",")[0]) for r in open(os.path.join(out, interrupted["dir"], "train.csv")).read().split()[1:]]
+    assert frames == sorted(set(frames)) and frames[-1] == 3000  # one row per episode: no gap, no duplicate
+
+
+def test_a_killed_sweep_takes_its_runs_with_it(tmp_path):
+    out = str(tmp_path / "s")
+    proc = _sweep_process(out, "--workers", "2")
+    _wait(lambda: os.path.exists(os.path.join(out, sw.MANIFEST))
+          and list(states(sw.load_manifest(out)).values()).count("running") == 2)
+    pids = subprocess.run(["pgrep", "-f", "otil.experiments.cell"], capture_output=True, text=True).stdout.split()
+    assert pids
+    proc.kill()
+    proc.wait()
+    _wait(lambda: not subprocess.run(["pgrep", "-f", f"otil.experiments.cell .*{tmp_path}"],
+                                     capture_output=True).stdout, timeout=10)
+    res = sw.resume(out, progress=False)  # a stale "running" in the manifest is not believed
+    assert res["counts"]["done"] == 3
+
+
+def test_ray_engine_on_a_real_local_instance(tmp_path):
+    import ray  # noqa: F401 - the ray extra is part of make test's install: a missing Ray fails here
+    out = str(tmp_path / "s")
+    res = sw.sweep(out, grid=[f"env={ENV}", "method=otil,pwil"], frames=1000, defaults=TINY, progress=False,
+                   engine="ray", cpus_per_run=1)
+    assert res["counts"]["done"] == 2, sw.load_manifest(out)
+    m = sw.load_manifest(out)
+    for c in m["cells"].values():
+        assert json.load(open(os.path.join(out, c["dir"], "summary.json")))["frames"] == 1000
+    # idempotent on Ray too
+    assert sw.sweep(out, grid=[f"env={ENV}", "method=otil,pwil"], frames=1000, defaults=TINY, progress=False,
+                    engine="ray")["counts"]["done"] == 2
