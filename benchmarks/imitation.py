@@ -5,8 +5,9 @@ Run:  python benchmarks/imitation.py [--tasks dmc:cartpole_swingup] [--methods o
 
 Every method trains on the same backbone (SAC on states), budget, seeds and
 exploration (Section 4.2), from the task's demos in data/demos/<task>.npz.
-Cells run one after the other; a finished cell is not rerun, so the script can
-be restarted. At the end it writes the report (curves with 90% bands across
+The grid runs as an ``otil sweep`` (one cell after the other by default, or
+``--workers`` at a time); a finished cell is not rerun, so the script can be
+restarted. At the end it writes the report (curves with 90% bands across
 seeds, expert-normalised returns, frames to 90% of the expert) to --out and
 prints the table and each method's split of wall time (environment, acting,
 updates, rewarder, evaluation).
@@ -27,7 +28,7 @@ import torch
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
 from otil.experiments.report import report  # noqa: E402
-from otil.train.imitate import imitate  # noqa: E402
+from otil.experiments.sweep import sweep  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
@@ -43,29 +44,26 @@ def main() -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed-frames", type=int, default=4000)
     p.add_argument("--eval-every", type=int, default=5000)
+    p.add_argument("--workers", type=int, default=1,
+                   help="runs at a time (default 1, each with every core, as docs/benchmarks.md measured)")
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "imitation"))
     a = p.parse_args()
     agent = {"hidden_dim": a.hidden_dim, "lr": a.lr, "seed_frames": a.seed_frames}
     print(f"# imitation benchmark, {date.today()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(f"backbone SAC {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
+    tasks = []
     for task in a.tasks:
         demos = os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
-        if not os.path.exists(demos):
+        if os.path.exists(demos):
+            tasks.append(task)
+        else:
             print(f"skip {task}: no demos at {demos} (make them with otil expert + otil demos)")
-            continue
-        for method in a.methods:
-            for seed in a.seeds:
-                run = os.path.join(a.out, task.replace(":", "_"), f"{method}_s{seed}")
-                done = os.path.join(run, "summary.json")
-                if os.path.exists(done) and json.load(open(done)).get("final_eval_return") is not None:
-                    continue
-                resume = os.path.exists(os.path.join(run, "checkpoint.pt"))
-                s = imitate(env_id=task, demos=demos, out=run, method=method, seed=seed, frames=a.frames,
-                            eval_every=a.eval_every, eval_episodes=5, checkpoint_every=a.frames // 4,
-                            action_repeat=a.action_repeat, agent_overrides=agent, progress=False, resume=resume)
-                print(f"{task} {method} seed {seed}: {s['final_eval_return']:.1f} "
-                      f"({s['wall_time']:.0f} s, {s['fps']:.0f} frames/s)", flush=True)
+    # one sweep cell per (task, method, seed); finished cells are skipped, interrupted ones resume
+    sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames,
+          defaults={"eval_every": a.eval_every, "eval_episodes": 5, "checkpoint_every": a.frames // 4,
+                    "action_repeat": a.action_repeat, "agent_overrides": agent},
+          workers=a.workers, progress=False)
     res = report([a.out], os.path.join(a.out, "report"))
     print("\n" + res["table"] + "\n")
     print("| method | env | act | update | rewarder | eval | other | frames/s |\n|---|---:|---:|---:|---:|---:|---:|---:|")

@@ -117,14 +117,17 @@ def _demos(args: argparse.Namespace) -> int:
     return 0
 
 
-def _value(text: str) -> object:
-    """'3' -> 3, '1e-4' -> 1e-4, 'true' -> True, anything else stays a string."""
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
+def _agent_pairs(pairs: list[str] | None, command: str) -> dict[str, object]:
+    """``--agent KEY=VALUE`` flags -> backbone overrides, values typed ('3' -> 3, '1e-4' -> 1e-4, 'true' -> True)."""
+    from otil.experiments.sweep import parse_value
+
+    agent: dict[str, object] = {}
+    for kv in pairs or []:
+        key, sep, val = kv.partition("=")
+        if not sep:
+            raise SystemExit(f"otil {command}: --agent takes KEY=VALUE, got {kv!r}")
+        agent[key.replace("-", "_")] = parse_value(val)
+    return agent
 
 
 #: rewarder overrides as flags: flag -> make_rewarder name
@@ -159,11 +162,7 @@ def _train(args: argparse.Namespace) -> int:
             raise SystemExit(f"otil train: {', '.join(missing)} required (or --resume RUN_DIR)")
         agent = {k: v for k, v in (("hidden_dim", args.hidden_dim), ("lr", args.lr), ("batch_size", args.batch_size),
                                    ("seed_frames", args.seed_frames)) if v is not None}
-        for kv in args.agent or []:
-            key, sep, val = kv.partition("=")
-            if not sep:
-                raise SystemExit(f"otil train: --agent takes KEY=VALUE, got {kv!r}")
-            agent[key.replace("-", "_")] = _value(val)
+        agent.update(_agent_pairs(args.agent, "train"))
         reward = {name: getattr(args, flag.replace("-", "_")) for flag, (name, _, _) in REWARD_FLAGS.items()
                   if getattr(args, flag.replace("-", "_")) is not None}
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
@@ -245,19 +244,14 @@ def _sweep(args: argparse.Namespace) -> int:
     else:
         if not args.out:
             raise SystemExit("otil sweep: --out SWEEP_DIR is required (or --resume SWEEP_DIR)")
-        demos: str | dict[str, str] | None = args.demos[0] if args.demos and len(args.demos) == 1 and "=" not in args.demos[0] else None
-        if args.demos and demos is None:
-            demos = dict(d.split("=", 1) for d in args.demos if "=" in d)
+        demos: str | dict[str, str] | None = None
+        if args.demos:  # FILE, DIR, or ENV=FILE pairs
+            pairs = [d.split("=", 1) for d in args.demos if "=" in d]
+            demos = dict(pairs) if pairs else args.demos[0]
         defaults: dict = {k: v for k, v in (("eval_every", args.eval_every), ("eval_episodes", args.eval_episodes),
                                             ("checkpoint_every", args.checkpoint_every),
                                             ("action_repeat", args.action_repeat), ("device", args.device)) if v is not None}
-        agent = {}
-        for kv in args.agent or []:
-            key, sep, val = kv.partition("=")
-            if not sep:
-                raise SystemExit(f"otil sweep: --agent takes KEY=VALUE, got {kv!r}")
-            agent[key.replace("-", "_")] = _value(val)
-        defaults["agent_overrides"] = agent
+        defaults["agent_overrides"] = _agent_pairs(args.agent, "sweep")
         seeds = _seeds(args.seeds) if args.seeds and not args.seeds.isdigit() else (int(args.seeds) if args.seeds else None)
         tasks = [t for part in args.tasks or [] for t in part.split(",") if t]
         res = sw.sweep(args.out, grid=args.grid or [], suites=args.suite, tasks=tasks or None, frames=args.frames,

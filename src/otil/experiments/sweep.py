@@ -68,7 +68,7 @@ class SweepError(ValueError):
 
 # -- the grid ------------------------------------------------------------------------------------------------
 
-def _value(text: str) -> Any:
+def parse_value(text: str) -> Any:
     """'3' -> 3, '1e-4' -> 1e-4, 'true' -> True, 'none' -> None, anything else stays a string."""
     for cast in (int, float):
         try:
@@ -88,7 +88,7 @@ def _values(text: str) -> list[Any]:
                 raise SweepError(f"empty range {part!r}")
             out += list(range(int(lo), int(hi) + 1))
         elif part:
-            out.append(_value(part))
+            out.append(parse_value(part))
     if not out:
         raise SweepError(f"no values in {text!r}")
     return out
@@ -628,4 +628,4 @@ def resume(out: str, **engine: Any) -> dict[str, Any]:
 
 
 __all__ = ["ENGINES", "STATES", "SweepError", "cell_id", "cell_status", "expand", "load_manifest",
-           "parse_grid", "plan", "resolve_demos", "resume", "run", "sweep"]
+           "parse_grid", "parse_value", "plan", "resolve_demos", "resume", "run", "sweep"]
