@@ -219,15 +219,22 @@ def test_a_killed_sweep_takes_its_runs_with_it(tmp_path):
     assert res["counts"]["done"] == 3
 
 
-def test_ray_engine_on_a_real_local_instance(tmp_path):
+def test_ray_engine_on_a_real_local_instance_stops_and_resumes(tmp_path):
     import ray  # noqa: F401 - the ray extra is part of make test's install: a missing Ray fails here
+
     out = str(tmp_path / "s")
-    res = sw.sweep(out, grid=[f"env={ENV}", "method=otil,pwil"], frames=1000, defaults=TINY, progress=False,
-                   engine="ray", cpus_per_run=1)
-    assert res["counts"]["done"] == 2, sw.load_manifest(out)
+    proc = _sweep_process(out, "--engine", "ray")  # 3 cells, 2 at a time on a 2-CPU instance
+    _wait(lambda: os.path.exists(os.path.join(out, sw.MANIFEST)) and any(
+        os.path.exists(os.path.join(out, c["dir"], "checkpoint.pt")) for c in sw.load_manifest(out)["cells"].values()))
+    proc.send_signal(signal.SIGINT)  # Ctrl-C: running Ray tasks checkpoint and stop, pending ones never start
+    text = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 130, text
     m = sw.load_manifest(out)
-    for c in m["cells"].values():
-        assert json.load(open(os.path.join(out, c["dir"], "summary.json")))["frames"] == 1000
-    # idempotent on Ray too
-    assert sw.sweep(out, grid=[f"env={ENV}", "method=otil,pwil"], frames=1000, defaults=TINY, progress=False,
-                    engine="ray")["counts"]["done"] == 2
+    assert "interrupted" in states(m).values(), text
+    stopped = {cid: json.load(open(os.path.join(out, c["dir"], "summary.json")))["frames"]
+               for cid, c in m["cells"].items() if c["state"] == "interrupted"}
+    assert all(0 < f < 3000 for f in stopped.values())
+    res = sw.resume(out, progress=False, engine="ray")
+    assert res["counts"]["done"] == 3, sw.load_manifest(out)
+    for cid in stopped:
+        assert "resuming" in open(os.path.join(out, m["cells"][cid]["dir"], "log.txt")).read()

@@ -26,6 +26,7 @@ import csv
 import dataclasses
 import json
 import os
+import re
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Any
@@ -94,11 +95,16 @@ def mean_ci(x: np.ndarray, level: float = 0.90) -> tuple[np.ndarray, np.ndarray]
     return mean, half
 
 
+def natural(text: str) -> list[Any]:
+    """Sort key that puts k=2 before k=10."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
+
+
 def group(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
     out: dict[tuple[str, str], list[Run]] = defaultdict(list)
     for r in runs:
         out[(r.env_id, r.method)].append(r)
-    return dict(sorted(out.items()))
+    return dict(sorted(out.items(), key=lambda kv: (kv[0][0], natural(kv[0][1]))))
 
 
 def frames_to(run: Run, fraction: float = 0.9) -> int | None:
@@ -176,7 +182,7 @@ def plot_normalized(runs: list[Run], path: str) -> str:
     if not rows:
         raise ValueError("no run has demos with an expert return to normalise by")
     tasks = sorted({r["env_id"] for r in rows})
-    methods = sorted({r["method"] for r in rows})
+    methods = sorted({r["method"] for r in rows}, key=natural)
     width = 0.8 / len(methods)
     fig, ax = plt.subplots(figsize=(max(4, 1.6 * len(tasks) * len(methods) ** 0.5), 3.6))
     for j, m in enumerate(methods):
@@ -263,7 +269,7 @@ def aggregate(runs: list[Run], *, reps: int = 5000, seed: int = 0) -> list[dict[
         if r.expert_return:
             scores[r.method][r.env_id].append(r.final / r.expert_return)
     rows = []
-    for method, by_task in sorted(scores.items()):
+    for method, by_task in sorted(scores.items(), key=lambda kv: natural(kv[0])):
         per_task = [np.array(v) for _, v in sorted(by_task.items())]
         pooled = np.concatenate(per_task)
         lo, hi = stratified_bootstrap_ci(per_task, reps=reps, seed=seed)

@@ -17,7 +17,8 @@ runs share no state, a crash (even a segfault) is that cell's alone, and its
 output goes to the cell's ``log.txt``. Running a sweep again is idempotent: a
 cell whose run finished is skipped, one with a checkpoint resumes from it,
 one that failed is tried again. On Ctrl-C (SIGINT) or SIGTERM every running
-cell gets SIGINT, checkpoints at its next episode end and exits; the sweep
+cell gets SIGINT (on Ray through a ``STOP`` file in its directory, which the
+task watches), checkpoints at its next episode end and exits; the sweep
 records them as interrupted and returns. A second Ctrl-C kills them (each
 keeps its last periodic checkpoint).
 
@@ -49,6 +50,7 @@ from otil.rewards.errors import RewarderInputError
 
 MANIFEST = "manifest.json"
 CELLS = "cells"
+STOP = "STOP"
 ENGINES = ("local", "ray")
 STATES = ("pending", "running", "done", "failed", "interrupted")
 
@@ -309,9 +311,14 @@ def _thread_env(threads: int) -> dict[str, str]:
 
 def _detach() -> None:
     """In the cell's process before exec: a session of its own (a terminal's Ctrl-C reaches the sweep only,
-    which forwards it), and on Linux death with its parent, so a killed sweep or Ray worker leaves no
-    orphan run writing into a cell that the next sweep resumes."""
+    which forwards it), the default signal handling, and on Linux death with its parent, so a killed
+    sweep or Ray worker leaves no orphan run writing into a cell that the next sweep resumes."""
     os.setsid()
+    # Ray's workers run with SIGINT blocked (and may ignore it); both would pass to the cell and keep
+    # it from checkpointing on a stop.
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         import ctypes
 
@@ -402,14 +409,23 @@ def _run_local(jobs: list[tuple[str, str]], *, workers: int, threads: int, stopp
         time.sleep(0.2)
 
 
-def _ray_cell(cmd: list[str], run_dir: str, env: dict[str, str]) -> int:
-    """A Ray task: run one cell in its own process; ``ray.cancel`` stops it with a checkpoint."""
+def _ray_cell(run_dir: str, threads: int) -> int:
+    """A Ray task: run one cell in its own process (this node's Python).
+
+    The sweep asks it to stop by writing ``run_dir/STOP`` (``ray.cancel`` does
+    not interrupt a running task): the cell then gets SIGINT and checkpoints.
+    """
+    stop = os.path.join(run_dir, STOP)
     with open(os.path.join(run_dir, "log.txt"), "a") as log:
-        proc = _spawn(cmd, log, env)
+        proc = _spawn(_cell_command(run_dir, threads), log, _thread_env(threads))
         try:
             while proc.poll() is None:
+                if os.path.exists(stop):
+                    proc.send_signal(signal.SIGINT)
+                    proc.wait()
+                    break
                 time.sleep(0.2)
-        except KeyboardInterrupt:  # what ray.cancel raises in a running task
+        except KeyboardInterrupt:
             proc.send_signal(signal.SIGINT)
             proc.wait()
     return int(proc.returncode)
@@ -426,16 +442,16 @@ def _run_ray(jobs: list[tuple[str, str]], *, address: str | None, cpus: float, g
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
                  **({} if address else {"num_cpus": os.cpu_count()}))
     task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=0)(_ray_cell)
-    refs = {task.remote(_cell_command(run_dir, threads), run_dir, _thread_env(threads)): (cid, run_dir)
-            for cid, run_dir in jobs}
+    refs = {task.remote(run_dir, threads): (cid, run_dir) for cid, run_dir in jobs}
     seen: set[str] = set()
     cancelled = 0
     try:
         while refs:
             if stopper.count > cancelled:
                 cancelled = stopper.count
-                for ref in refs:
-                    ray.cancel(ref, force=cancelled > 1)
+                for ref, (_, run_dir) in refs.items():
+                    open(os.path.join(run_dir, STOP), "w").close()  # running cells checkpoint and stop
+                    ray.cancel(ref, force=cancelled > 1)  # pending ones never start; a second Ctrl-C kills
             ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0.5)
             for ref in ready:
                 cid, run_dir = refs.pop(ref)
@@ -479,6 +495,7 @@ def run(
     """
     if engine not in ENGINES:
         raise SweepError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    out = os.path.abspath(out)  # Ray workers do not run in this directory
     manifest = load_manifest(out)
     if not manifest["cells"]:
         raise SweepError(f"{out} has no cells; give --grid or --suite")
@@ -498,8 +515,9 @@ def run(
         os.makedirs(run_dir, exist_ok=True)
         with open(os.path.join(run_dir, "params.json"), "w") as f:
             json.dump(cell["params"], f, indent=1)
-        if os.path.exists(os.path.join(run_dir, "error.txt")):
-            os.remove(os.path.join(run_dir, "error.txt"))
+        for stale in ("error.txt", STOP):
+            if os.path.exists(os.path.join(run_dir, stale)):
+                os.remove(os.path.join(run_dir, stale))
         cell["state"] = "pending"
         jobs.append((cid, run_dir))
     save_manifest(out, manifest)
@@ -549,8 +567,10 @@ def run(
         bar.refresh()
 
     if not progress:
-        print(f"sweep {out}: {len(jobs)} cell(s) to run, {skipped} finished already ({engine}, "
-              f"{workers if engine == 'local' else 'ray'} worker(s), {threads} thread(s) each)", flush=True)
+        how = (f"local, {workers} at a time" if engine == "local"
+               else f"ray, {cpus_per_run:g} CPU and {gpus_per_run:g} GPU per run")
+        print(f"sweep {out}: {len(jobs)} cell(s) to run, {skipped} finished already ({how}, "
+              f"{threads} thread(s) each)", flush=True)
     try:
         with _Stopper() as stopper:
             if engine == "local":
