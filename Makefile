@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 TORCH ?= torch==2.13.0
 
-.PHONY: setup quickstart test test-all bench bench-imitation demos clean
+.PHONY: setup quickstart test test-all bench bench-imitation bench-sweep demos clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -34,6 +34,14 @@ bench: setup
 bench-imitation: setup
 	$(BIN)/python benchmarks/imitation.py --action-repeat 8 --frames 100000
 	$(BIN)/python benchmarks/imitation_smoke.py
+
+# Sweep overhead against the same runs by hand (about 3 min), and the ablations of Figures 7, 11, 12 (about 50 min).
+bench-sweep: setup
+	$(BIN)/python benchmarks/sweep_overhead.py
+	$(BIN)/otil sweep --out benchmarks/out/ablations --suite cost --suite top-k --suite squashing \
+	  --tasks dmc:cartpole_swingup --seeds 3 --frames 100000 --action-repeat 8 --eval-every 10000 \
+	  --agent hidden_dim=256 --agent lr=1e-3 --agent seed_frames=4000 --no-progress
+	$(BIN)/otil report benchmarks/out/ablations
 
 # Remake the shipped expert and demonstration set (about 30 min on 2 CPU cores).
 demos: setup

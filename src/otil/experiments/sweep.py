@@ -179,10 +179,19 @@ def resolve_demos(env_id: str, demos: str | dict[str, str] | None) -> str:
 
 
 def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | dict[str, str] | None) -> dict[str, Any]:
-    """Complete a cell's parameters and check them, so that no cell fails on a typo after the sweep started."""
-    p = {**defaults, **{k: v for k, v in params.items() if v is not None}}
-    p.setdefault("method", "otil")
-    p.setdefault("seed", 0)
+    """Complete a cell's parameters and check them, so that no cell fails on a typo after the sweep started.
+
+    Every ``imitate`` default is written out, so that an experiment's id does not depend on which of its
+    values were given explicitly.
+    """
+    import inspect
+
+    from otil.train.imitate import METHODS, imitate, setting_of
+
+    implicit = {k: v.default for k, v in inspect.signature(imitate).parameters.items()
+                if k in RUN_KEYS and v.default is not inspect.Parameter.empty}
+    p = {**implicit, **{k: v for k, v in defaults.items() if v is not None},
+         **{k: v for k, v in params.items() if v is not None}}
     for key in ("reward_overrides", "agent_overrides", "env_kwargs"):
         p[key] = {**defaults.get(key, {}), **params.get(key, {})}
     env_id = p.get("env_id")
@@ -192,8 +201,6 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
     p["obs"] = p.get("obs") or ("pixels" if env_id.startswith("atari:") else "states")
     if p["obs"] not in OBS_KINDS:
         raise SweepError(f"obs must be one of {', '.join(OBS_KINDS)}, got {p['obs']!r}")
-    from otil.train.imitate import METHODS, setting_of
-
     method = p["method"]
     if method not in METHODS:
         raise SweepError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
