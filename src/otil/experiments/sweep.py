@@ -563,8 +563,9 @@ def run(
             nonlocal done_frames
             if info["state"] == "done":
                 done_frames += cell["params"]["frames"]
-            detail = {"done": lambda: f"return {info.get('final_return', float('nan')):.1f}",
-                      "failed": lambda: f"{info['error']}", "interrupted": lambda: "checkpointed"}[info["state"]]()
+            state = info["state"]
+            detail = (f"return {info['final_return']:.1f}" if state == "done"
+                      else info["error"] if state == "failed" else "checkpointed")
             say(f"[{postfix()}] {cid}: {info['state']} ({detail}, {cell['wall_s']:.0f} s)")
         save_manifest(out, manifest)
 
