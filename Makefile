@@ -11,7 +11,7 @@ $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
 	# torch first and pinned: an unpinned torch would pull a multi-GB CUDA build.
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[test,plot,dmc,atari,ray]"
+	$(BIN)/pip install -q -e ".[test,plot,dmc,atari,ray,sb3,minari,docs]"
 	touch $(BIN)/otil
 
 setup: $(BIN)/otil

@@ -294,6 +294,31 @@ def _figure(args: argparse.Namespace) -> int:
 
 
 
+def _import(args: argparse.Namespace) -> int:
+    from otil.data import importers
+
+    if args.format == "minari":
+        if not args.dataset:
+            raise SystemExit("otil import minari: --dataset ID is required")
+        res = importers.import_minari(args.dataset, out=args.out, env_id=args.env)
+    else:
+        if not (args.file and args.env):
+            raise SystemExit(f"otil import {args.format}: --file and --env are required")
+        fn = importers.import_rot if args.format == "rot" else importers.import_imitation
+        res = fn(args.file, env_id=args.env, out=args.out)
+    print(f"wrote {res['num_demos']} demos to {res['path']}" + (f"; dropped {res['dropped']}" if "dropped" in res else ""))
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from otil.data.importers import export_minari
+
+    res = export_minari(args.demos, dataset_id=args.dataset)
+    print(f"wrote Minari dataset {res['dataset_id']}: {res['num_demos']} episodes ({', '.join(res['kinds'])}; "
+          "pixels lossless)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="otil",
@@ -462,6 +487,24 @@ def build_parser() -> argparse.ArgumentParser:
     fg.add_argument("--run", help="figure 2: run directory of an otil train run from states")
     fg.add_argument("--out", help="PNG path (default figureN.png)")
     fg.set_defaults(func=_figure)
+    im = sub.add_parser("import", help="demonstrations from ROT, Minari or imitation into otil's format",
+                        description="Convert demonstrations into an otil demo set (.npz). rot: ROT's expert_demos.pkl "
+                        "(no final observation: the last action and reward of each demo are dropped); minari: a "
+                        "local Minari dataset; imitation: a pickled list of imitation Trajectory objects, or a "
+                        "dataset saved by imitation (needs the imitation package).")
+    im.add_argument("format", choices=["rot", "minari", "imitation"])
+    im.add_argument("--file", help="rot / imitation: the file (or imitation dataset directory)")
+    im.add_argument("--dataset", help="minari: the dataset id")
+    im.add_argument("--env", help="otil environment id of the demos, e.g. dmc:cartpole_swingup (minari: if not made by otil)")
+    im.add_argument("--out", required=True, help="output demo set, e.g. data/demos/cartpole_swingup.npz")
+    im.set_defaults(func=_import)
+    exp = sub.add_parser("export", help="an otil demo set as a Minari dataset",
+                         description="Write an otil demo set as a local Minari dataset (under MINARI_DATASETS_PATH); "
+                         "states as Box, pixels losslessly as uint8 in a Dict observation.")
+    exp.add_argument("format", choices=["minari"])
+    exp.add_argument("--demos", required=True, help="otil demo set (.npz)")
+    exp.add_argument("--dataset", required=True, help="Minari dataset id, e.g. otil/cartpole_swingup/expert-v0")
+    exp.set_defaults(func=_export)
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)

@@ -1,0 +1,88 @@
+"""The gymnasium wrapper and the Stable-Baselines3 callback, on short runs of Pendulum."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from otil.integrations.gymnasium import OTRewardWrapper
+from otil.rewards import make_rewarder
+from tests.conftest import smooth_traj
+
+
+def demos():
+    return [smooth_traj(50, 3, seed) for seed in range(3)]
+
+
+def stateless_rewarder():
+    # fixed expert statistics: the same observations always get the same rewards, so tests can recompute them
+    return make_rewarder("otil", demos(), preprocessor="expert_standardize", top_k=2)
+
+
+def pendulum(T=50):
+    return gym.wrappers.TimeLimit(gym.make("Pendulum-v1").unwrapped, max_episode_steps=T)
+
+
+@pytest.mark.parametrize("mode", ["zero", "env"])
+def test_wrapper_hands_the_episode_rewards_over_at_its_end(mode):
+    seen = []
+    env = OTRewardWrapper(pendulum(), rewarder=stateless_rewarder(), reward=mode,
+                          on_episode=lambda r, o: seen.append((r, o)))
+    env.reset(seed=0)
+    next_obs, returned, true = [], [], []
+    done = False
+    while not done:
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        next_obs.append(obs)
+        returned.append(r)
+        true.append(info["true_reward"])
+        done = term or trunc
+        assert ("otil_rewards" in info) == done  # only the last step knows the episode's rewards
+    assert info["otil_rewards"].shape == (50,) and info["otil_rewards"].dtype == np.float32
+    np.testing.assert_allclose(info["otil_rewards"], stateless_rewarder()(np.stack(next_obs)), rtol=1e-5)
+    assert info["true_return"] == pytest.approx(sum(true))
+    assert returned == ([0.0] * 50 if mode == "zero" else true)
+    assert len(seen) == 1 and np.array_equal(seen[0][1], np.stack(next_obs))
+
+
+def test_wrapper_rejects_bad_input():
+    with pytest.raises(ValueError, match="reward must be one of zero, env"):
+        OTRewardWrapper(pendulum(), rewarder=stateless_rewarder(), reward="true")
+    env = OTRewardWrapper(pendulum(5), rewarder=lambda o: np.zeros(len(o) + 1))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"returned shape \(6,\) for 5 observations"):
+        for _ in range(5):
+            env.step(env.action_space.sample())
+
+
+def test_sb3_callback_relabels_every_finished_episode_in_the_replay_buffer():
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from otil.integrations.sb3 import OTRelabelCallback
+
+    venv = make_vec_env(lambda: pendulum(50), n_envs=2, seed=0)
+    # several envs: SB3 trains every step (episodic training takes one env), on whatever the buffer holds
+    model = SAC("MlpPolicy", venv, learning_starts=60, batch_size=32, policy_kwargs={"net_arch": [32, 32]},
+                seed=0, device="cpu")
+    cb = OTRelabelCallback(rewarder=stateless_rewarder())
+    model.learn(total_timesteps=2 * 130, callback=cb)  # 2 envs x 130 steps: 2 episodes each, and 30 steps more
+    buf, r = model.replay_buffer, stateless_rewarder()
+    assert cb.episodes == 4 and buf.pos == 130
+    for env in range(2):
+        for start in (0, 50):  # each finished episode holds its own OT rewards, in its own rows
+            rows = slice(start, start + 50)
+            np.testing.assert_allclose(buf.rewards[rows, env], r(buf.next_observations[rows, env]), rtol=1e-5)
+        assert (buf.rewards[100:130, env] == 0).all()  # the unfinished episode: no true reward leaks in
+    assert not np.allclose(buf.rewards[:100], 0)
+
+
+def test_sb3_callback_names_what_it_cannot_do():
+    from stable_baselines3 import PPO, SAC
+
+    from otil.integrations.sb3 import OTRelabelCallback
+
+    with pytest.raises(TypeError, match="off-policy"):
+        PPO("MlpPolicy", pendulum(), n_steps=64, device="cpu").learn(64, callback=OTRelabelCallback(rewarder=stateless_rewarder()))
+    with pytest.raises(ValueError, match="optimize_memory_usage=False"):
+        SAC("MlpPolicy", pendulum(), optimize_memory_usage=True, replay_buffer_kwargs={"handle_timeout_termination": False},
+            device="cpu").learn(10, callback=OTRelabelCallback(rewarder=stateless_rewarder()))
