@@ -214,7 +214,8 @@ def gdtw(
     Args:
         C1: intra-sequence costs of the first sequences ``(..., n, n)``.
         C2: intra-sequence costs of the second ``(..., m, m)``; batch dims broadcast.
-        a, b: weights (only their lengths matter: trailing zeros are padding).
+        a: weights of the first sequences (only their lengths matter: trailing zeros are padding).
+        b: weights of the second sequences, likewise.
         gamma: None for hard DTW steps, else soft-DTW steps with this temperature.
         max_iter: cap on DTW solves.
 

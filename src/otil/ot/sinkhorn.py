@@ -243,8 +243,9 @@ def sinkhorn(
 
     Args:
         C: costs ``(..., n, m)``; leading dims are a batch, solved at once.
-        a, b: weights ``(..., n)`` / ``(..., m)``; uniform when None. Zeros are
-            padding: those rows / columns of the plan are exactly 0.
+        a: row weights ``(..., n)``; uniform when None. Zeros are padding:
+            those rows of the plan are exactly 0.
+        b: column weights ``(..., m)``, likewise.
         eps: entropic regularisation, absolute (as POT's ``reg``).
         max_iter: iteration cap.
         tol: stop once every batch element's marginal error

@@ -1,0 +1,49 @@
+site_name: otil
+site_description: Imitation learning from observations with optimal transport
+repo_url: https://github.com/otil/otil
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features: [navigation.sections, content.code.copy]
+nav:
+  - Home: index.md
+  - Concepts: concepts.md
+  - Command line: cli.md
+  - Reproducing the paper: reproduce.md
+  - Rewarders in other libraries: integrations.md
+  - Demonstrations: demonstrations.md
+  - Benchmarks: benchmarks.md
+  - API:
+      - otil.rewards: api/rewards.md
+      - otil.ot: api/ot.md
+      - otil.data: api/data.md
+      - otil.train: api/train.md
+      - otil.experiments: api/experiments.md
+      - otil.integrations: api/integrations.md
+hooks:
+  - docs/hooks.py
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            heading_level: 2
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+exclude_docs: |
+  hooks.py
+  results/**/*.json
+not_in_nav: |
+  results/*.md
+  results/**/*.md

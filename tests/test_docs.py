@@ -1,0 +1,18 @@
+"""The documentation site builds with no warning (mkdocs --strict), API pages and CLI reference included."""
+
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_docs_build_strict(tmp_path):
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    res = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")],
+                         cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    cli = (tmp_path / "site" / "cli" / "index.html").read_text()
+    assert "otil sweep" in cli and "--grid" in cli  # generated from the parser, not hand-written
+    api = (tmp_path / "site" / "api" / "rewards" / "index.html").read_text()
+    assert "make_rewarder" in api and "resolve_config" in api
