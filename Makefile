@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 TORCH ?= torch==2.13.0
 
-.PHONY: setup quickstart test test-all bench bench-imitation bench-sweep demos clean
+.PHONY: setup quickstart test test-all docs bench bench-imitation bench-sweep demos clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,9 @@ quickstart: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 test-all: setup
 	$(BIN)/python -m pytest -m "slow or not slow"
@@ -50,4 +53,4 @@ demos: setup
 	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out data/demos/cartpole_swingup.npz
 
 clean:
-	rm -rf $(VENV) build *.egg-info src/*.egg-info .pytest_cache
+	rm -rf $(VENV) build site *.egg-info src/*.egg-info .pytest_cache

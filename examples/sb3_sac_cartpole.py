@@ -52,8 +52,9 @@ def main() -> None:
     model = SAC("MlpPolicy", env, learning_rate=1e-3, learning_starts=500, batch_size=256,
                 train_freq=(1, "episode"), gradient_steps=-1, policy_kwargs={"net_arch": [256, 256]},
                 seed=a.seed, verbose=0, device="cpu")
+    # log_path: SB3 keeps the evaluation history (evaluations_results) only when it also writes it
     evaluator = EvalCallback(eval_env, n_eval_episodes=5, eval_freq=a.eval_every // REPEAT, deterministic=True,
-                             verbose=0)
+                             log_path=a.out, verbose=1)
     relabel = OTRelabelCallback(rewarder=rewarder)
     t = time.time()
     model.learn(total_timesteps=a.frames // REPEAT, callback=CallbackList([relabel, evaluator]), progress_bar=False)
