@@ -16,3 +16,11 @@ def test_docs_build_strict(tmp_path):
     assert "otil sweep" in cli and "--grid" in cli  # generated from the parser, not hand-written
     api = (tmp_path / "site" / "api" / "rewards" / "index.html").read_text()
     assert "make_rewarder" in api and "resolve_config" in api
+
+
+def test_the_numpy_example_of_the_docs_runs():
+    text = open(os.path.join(ROOT, "docs", "integrations.md")).read()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]  # the first snippet: the rewarder on plain arrays
+    scope: dict = {}
+    exec(compile(code, "docs/integrations.md", "exec"), scope)
+    assert scope["rewards"].shape == (100,) and len(scope["rewarder"].last_info["chosen"]) == 3

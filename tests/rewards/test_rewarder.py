@@ -170,3 +170,12 @@ def test_state_dict_round_trip(demos):
     resumed, original = r2(demos[2]), r(demos[2])
     np.testing.assert_allclose(resumed, original, atol=1e-6)
     assert np.abs(resumed - fresh).max() > 1e-4
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_plain_float64_numpy_inputs_work(preset):
+    # np.cumsum, np.random.normal & co. give float64: the rewarder computes in float32 whatever comes in
+    rng = np.random.default_rng(0)
+    demos = [np.cumsum(rng.normal(size=(40, 3)), axis=0) for _ in range(3)]
+    r = make_rewarder(preset, demos)(np.cumsum(rng.normal(size=(30, 3)), axis=0))
+    assert r.dtype == np.float32 and r.shape == (30,) and np.isfinite(r).all()

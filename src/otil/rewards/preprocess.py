@@ -37,8 +37,9 @@ _CHUNK = 512  # frames per encoder forward pass
 
 
 def _as_float(x: np.ndarray | Tensor, device: torch.device) -> Tensor:
+    """float32 on ``device``: integers, and float64 arrays from plain numpy code, are converted."""
     t = torch.as_tensor(x, device=device)
-    return t if t.is_floating_point() else t.float()
+    return t if t.dtype == torch.float32 else t.float()
 
 
 def _std_floor(std: Tensor) -> Tensor:
