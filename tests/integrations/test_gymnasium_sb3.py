@@ -86,3 +86,16 @@ def test_sb3_callback_names_what_it_cannot_do():
     with pytest.raises(ValueError, match="optimize_memory_usage=False"):
         SAC("MlpPolicy", pendulum(), optimize_memory_usage=True, replay_buffer_kwargs={"handle_timeout_termination": False},
             device="cpu").learn(10, callback=OTRelabelCallback(rewarder=stateless_rewarder()))
+
+
+def test_the_sb3_example_runs_end_to_end(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    res = subprocess.run([sys.executable, os.path.join(root, "examples", "sb3_sac_cartpole.py"), "--frames", "2000",
+                          "--eval-every", "1000", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "SB3 SAC + otil rewarder: final true return" in res.stdout and "2 episodes relabelled" in res.stdout  # 2000 frames at repeat 8: 2 episodes
+    assert len((tmp_path / "eval.csv").read_text().splitlines()) == 3  # header + 2 evaluations
