@@ -21,6 +21,7 @@ serves them ((T + 1, 3 * stack, H, W), the first frame repeated at the start).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -38,6 +39,15 @@ KINDS = ("states", "pixels")
 
 class DemoError(ValueError):
     """A demonstration file or set that cannot be used; the message says what is wrong."""
+
+
+def file_sha256(path: str) -> str:
+    """sha256 of a file's bytes: what identifies a demo set in run configs and sweep cell ids."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)

@@ -119,9 +119,10 @@ def export_minari(path: str, *, dataset_id: str, data_format: str = "hdf5") -> d
 
     with np.load(path, allow_pickle=False) as f:
         meta = json.loads(str(f["meta"]))
+        # the stored single frames (T + 1, C, H, W), as written: load_demos would restack them
+        frames = [f[f"pixels_{i}"] for i in range(meta["num_demos"])] if "pixels" in meta["kinds"] else None
     kinds = meta["kinds"]
-    sets = {k: load_demos(path, obs=k) for k in kinds}
-    first = sets[kinds[0]]
+    first = load_demos(path, obs=kinds[0])  # actions and rewards (and the states, when there are any)
     state_space = (spaces.Box(-np.inf, np.inf, tuple(meta["shapes"]["states"]), np.float32)
                    if "states" in kinds else None)
     pixel_space = spaces.Box(0, 255, tuple(meta["shapes"]["pixels"]), np.uint8) if "pixels" in kinds else None
@@ -133,11 +134,10 @@ def export_minari(path: str, *, dataset_id: str, data_format: str = "hdf5") -> d
     act_space = (spaces.Discrete(int(a["n"])) if a.get("kind") == "discrete" else
                  spaces.Box(float(a.get("low", -np.inf)), float(a.get("high", np.inf)),
                             tuple(a.get("shape", first.actions[0].shape[1:])), np.float32))
-    frames = _raw_frames(path, meta) if "pixels" in kinds else None
     buffers = []
     for i in range(len(first)):
         T = len(first.rewards[i])
-        states = sets["states"].observations[i].astype(np.float32) if "states" in kinds else None
+        states = first.observations[i].astype(np.float32) if "states" in kinds else None
         obs: Any = ({"state": states, "pixels": frames[i]} if isinstance(obs_space, spaces.Dict)
                     else states if states is not None else frames[i])
         actions = first.actions[i] if a.get("kind") == "discrete" else first.actions[i].astype(np.float32)
@@ -153,12 +153,6 @@ def export_minari(path: str, *, dataset_id: str, data_format: str = "hdf5") -> d
                                                   "made_by": meta.get("made_by")}),
             data_format=data_format, jpeg_encoding=False)
     return {"dataset_id": dataset_id, "num_demos": len(buffers), "kinds": kinds, "lossless": True}
-
-
-def _raw_frames(path: str, meta: dict[str, Any]) -> list[np.ndarray]:
-    """The stored single frames (T + 1, C, H, W) of each demo, before any restacking."""
-    with np.load(path, allow_pickle=False) as f:
-        return [f[f"pixels_{i}"] for i in range(meta["num_demos"])]
 
 
 def import_minari(dataset_id: str, *, out: str, env_id: str | None = None) -> dict[str, Any]:

@@ -153,12 +153,11 @@ _SHA_CACHE: dict[str, str] = {}
 
 
 def _sha256(path: str) -> str:
+    """The demo file's hash, once per file per sweep (every cell of a task shares the file)."""
     if path not in _SHA_CACHE:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-        _SHA_CACHE[path] = h.hexdigest()
+        from otil.data.demos import file_sha256
+
+        _SHA_CACHE[path] = file_sha256(path)
     return _SHA_CACHE[path]
 
 

@@ -17,7 +17,6 @@ discriminator trains on replay batches after every agent update.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import asdict
@@ -28,7 +27,7 @@ import torch
 
 from otil import __version__
 from otil.data import load_demos
-from otil.data.demos import DemoError, DemoSet
+from otil.data.demos import DemoError, DemoSet, file_sha256
 from otil.rewards import OVERRIDES, PRESETS, make_rewarder
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
@@ -84,12 +83,8 @@ def setting_of(env_id: str, obs: str) -> str:
 
 def demo_identity(path: str, demos: DemoSet) -> dict[str, Any]:
     """What identifies a demo set in a run's config: file, sha256, and its own meta."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
     meta = demos.meta
-    return {"path": os.path.abspath(path), "sha256": h.hexdigest(), "env_id": meta.get("env_id"), "obs": demos.obs,
+    return {"path": os.path.abspath(path), "sha256": file_sha256(path), "env_id": meta.get("env_id"), "obs": demos.obs,
             "num_demos": len(demos), "returns": [float(r) for r in demos.returns], "mean_return": float(demos.returns.mean()),
             "made_by": meta.get("made_by"), "created": meta.get("created")}
 
