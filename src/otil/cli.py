@@ -14,6 +14,7 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -77,15 +78,33 @@ def _rl(args: argparse.Namespace) -> int:
     elif not (args.env and args.out):
         raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
     else:
-        summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=args.frames, seed=args.seed, hidden_dim=args.hidden_dim,
-                     seed_frames=args.seed_frames, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                     device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every)
+        summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=args.frames, seed=args.seed,
+                     eval_every=args.eval_every, eval_episodes=args.eval_episodes, device=args.device,
+                     progress=not args.no_progress, checkpoint_every=args.checkpoint_every, **_rl_backbone(args, "rl"))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
         return 130
     print(f"{args.env}: final evaluation return {summary['final_eval_return']:.1f} after {summary['frames']} frames "
           f"({summary['fps']:.0f} frames/s); run directory {args.out}")
     return 0
+
+
+def _rl_flags(parser: argparse.ArgumentParser) -> None:
+    """The backbone flags of ``otil rl`` and ``otil expert``."""
+    parser.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper: 1024; 256 is the CPU preset)")
+    parser.add_argument("--seed-frames", type=int, default=None, help="random-action frames before learning (paper: 12000)")
+    parser.add_argument("--lr", type=float, default=None, help="learning rate (default 1e-4)")
+    parser.add_argument("--batch-size", type=int, default=None, help="mini-batch size (default 256)")
+    parser.add_argument("--agent", action="append", metavar="KEY=VALUE", help="any other backbone setting, e.g. update_every=1")
+    parser.add_argument("--action-repeat", type=int, default=None, help="frames per agent step (DMC default 2)")
+
+
+def _rl_backbone(args: argparse.Namespace, command: str) -> dict[str, Any]:
+    """``rl()`` keyword arguments from the flags of :func:`_rl_flags`."""
+    agent = {k: v for k, v in (("lr", args.lr), ("batch_size", args.batch_size)) if v is not None}
+    agent.update(_agent_pairs(args.agent, command))
+    return {"hidden_dim": args.hidden_dim, "seed_frames": args.seed_frames, "agent_overrides": agent,
+            "env_kwargs": {} if args.action_repeat is None else {"action_repeat": args.action_repeat}}
 
 
 def _seeds(text: str) -> list[int]:
@@ -101,7 +120,7 @@ def _expert(args: argparse.Namespace) -> int:
     from otil.train.run import expert
 
     info = expert(env_id=args.env, out=args.out, seeds=_seeds(args.seeds), frames=args.frames,
-                  hidden_dim=args.hidden_dim, progress=not args.no_progress)
+                  progress=not args.no_progress, **_rl_backbone(args, "expert"))
     for s, r in info["returns"].items():
         print(f"seed {s}: {r:.1f}" + ("  <- best" if int(s) == info["best_seed"] else ""))
     print(f"best run: {info['best_run']}  (make demos: otil demos --expert {info['best_run']} --out demos.npz)")
@@ -344,8 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--out", help="run directory")
     rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
     rl.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
-    rl.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper: 1024; 256 is the CPU preset)")
-    rl.add_argument("--seed-frames", type=int, default=None, help="random-action frames before learning (paper: 12000)")
+    _rl_flags(rl)
     rl.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     rl.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     rl.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
@@ -357,7 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--env", required=True, help="environment id, e.g. dmc:cartpole_swingup")
     ex.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,2,5 (default 0-9, as the paper)")
     ex.add_argument("--frames", type=int, default=200_000, help="frames per seed (default 200000)")
-    ex.add_argument("--hidden-dim", type=int, default=None, help="MLP width (paper 1024; 256 for CPU)")
+    _rl_flags(ex)
     ex.add_argument("--out", required=True, help="directory for the runs")
     ex.add_argument("--no-progress", action="store_true", help="no progress bar")
     ex.set_defaults(func=_expert)

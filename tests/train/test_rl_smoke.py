@@ -64,3 +64,19 @@ def test_expert_and_demos_commands(tmp_path):
     assert ds.meta["made_by"]["command"] == "otil demos" and ds.returns.tolist() == pytest.approx(res["returns"])
     st = load_demos(res["path"], obs="states")
     assert st.observations[0].shape == (501, 5)
+
+
+def test_rl_cli_backbone_and_action_repeat_flags(tmp_path, capsys):
+    from otil.cli import main
+
+    out = tmp_path / "r"
+    assert main(["rl", "--env", "dmc:cartpole_swingup", "--frames", "1600", "--hidden-dim", "16", "--seed-frames", "800",
+                 "--lr", "3e-4", "--batch-size", "64", "--agent", "update_every=1", "--action-repeat", "4",
+                 "--eval-every", "1600", "--eval-episodes", "1", "--out", str(out), "--no-progress"]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["agent_config"]["lr"] == 3e-4 and cfg["agent_config"]["batch_size"] == 64
+    assert cfg["agent_config"]["update_every"] == 1 and cfg["args"]["env_kwargs"] == {"action_repeat": 4}
+    rows = list(csv.DictReader((out / "train.csv").read_text().splitlines()))
+    assert [int(r["length"]) for r in rows] == [250]  # 1000 frames / repeat 4
+    with pytest.raises(SystemExit, match="KEY=VALUE"):
+        main(["rl", "--env", "dmc:cartpole_swingup", "--agent", "update_every", "--out", str(tmp_path / "x")])
