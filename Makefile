@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 TORCH ?= torch==2.13.0
 
-.PHONY: setup quickstart test test-all docs bench bench-imitation bench-sweep demos clean
+.PHONY: setup quickstart test test-all docs bench bench-imitation bench-sweep demos gpu-prep clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -54,3 +54,21 @@ demos: setup
 
 clean:
 	rm -rf $(VENV) build site *.egg-info src/*.egg-info .pytest_cache
+
+# What benchmarks/gpu_check.sh needs on a CUDA machine that cannot reach PyPI (its Python has torch):
+# .gpu/site.tar.xz holds the cp312 wheels of the environments, unpacked, without dm_control's unused
+# assets (soccer, walkers, dog: about 50 MB); .gpu/gl the EGL / GL loaders for MuJoCo's rendering.
+GPU_WHEELS := dm-control==1.0.52 mujoco==4.0.1 mujoco-core==4.0.1 dm-env==1.6 dm-tree==0.1.10 labmaze==1.0.6 \
+	pyopengl==3.1.10 glfw==2.11.1 gymnasium==1.4.0 farama-notifications==0.0.6 ale-py==0.12.1
+GPU_PLATFORMS := $(foreach p,manylinux_2_28_x86_64 manylinux_2_27_x86_64 manylinux_2_24_x86_64 manylinux_2_17_x86_64 manylinux2014_x86_64,--platform $(p))
+gpu-prep: setup
+	rm -rf .gpu && mkdir -p .gpu/gl .gpu/site /tmp/otil-apt/partial
+	$(BIN)/pip install -q --no-deps --no-compile --only-binary=:all: --python-version 3.12 --implementation cp \
+	  $(GPU_PLATFORMS) --target .gpu/site $(GPU_WHEELS)
+	cd .gpu/site && rm -rf dm_control/locomotion/soccer dm_control/locomotion/walkers/assets dm_control/suite/dog_assets \
+	  dm_control/mujoco/testing dm_control/blender dm_control/mjcf/test_assets dm_control/suite/all_domains.png
+	tar -C .gpu/site -cJf .gpu/site.tar.xz . && rm -rf .gpu/site
+	apt-get -oAPT::Architecture=amd64 -oDir::State::Lists=/tmp/otil-apt update -qq
+	cd .gpu/gl && apt-get -oAPT::Architecture=amd64 -oDir::State::Lists=/tmp/otil-apt download \
+	  libvulkan1 libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2
+	du -sh .gpu

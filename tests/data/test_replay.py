@@ -53,3 +53,40 @@ def test_bad_episodes_rejected():
     ep["reward"][1] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         rb.add_episode(**ep, terminated=True)
+
+
+def _pixel_episode(rng, T, k=3):
+    frames = rng.integers(0, 255, size=(T + 1, 3, 16, 16), dtype=np.uint8)
+    stacks = np.stack([np.concatenate([frames[max(t - j, 0)] for j in range(k - 1, -1, -1)]) for t in range(T + 1)])
+    return {"obs": stacks[:-1], "action": rng.normal(size=(T, 1)).astype(np.float32),
+            "reward": rng.normal(size=T).astype(np.float32), "next_obs": stacks[1:], "terminated": False}
+
+
+@pytest.mark.parametrize("episodes", [2, 9])  # 9 episodes of 7 wrap both rings (capacity 40, 62 frames)
+def test_pixel_replay_checkpoints_only_its_used_part_and_resumes_exactly(episodes):
+    import io
+
+    import torch
+
+    from otil.data import PixelReplayBuffer
+
+    rng = np.random.default_rng(0)
+    make = lambda: PixelReplayBuffer(capacity=40, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)  # noqa: E731
+    rb = make()
+    for _ in range(episodes):
+        rb.add_episode(**_pixel_episode(rng, 7))
+    buf = io.BytesIO()
+    torch.save(rb.state_dict(), buf)
+    state = torch.load(io.BytesIO(buf.getvalue()), weights_only=False)
+    assert len(state["frames"]) == min(8 * episodes, rb.frame_cap) and len(state["action"]) == min(7 * episodes, 40)
+    if episodes == 2:  # 16 frames of 62 saved, not the whole ring
+        assert len(buf.getvalue()) < rb.frames.nbytes / 2
+    back = make()
+    back.load_state_dict(state)
+    a, b = rb.sample(64, np.random.default_rng(1)), back.sample(64, np.random.default_rng(1))
+    for f in ("obs", "action", "reward", "discount", "next_obs"):
+        assert torch.equal(getattr(a, f), getattr(b, f))
+    ep = _pixel_episode(rng, 7)
+    rb.add_episode(**ep)
+    back.add_episode(**ep)  # the resumed ring goes on writing where the first one would
+    assert np.array_equal(rb.frames, back.frames) and rb.fpos == back.fpos

@@ -42,6 +42,7 @@ class PixelReplayBuffer:
         self.ep_start = np.zeros(capacity, np.int64)  # ring index of the episode's f_0
         self.offset = np.zeros(capacity, np.int64)  # t within its episode
         self.size = self.pos = self.fpos = 0
+        self.frames_written = 0  # frames ever stored: the ring's used part is min(this, frame_cap)
 
     def __len__(self) -> int:
         return self.size
@@ -67,6 +68,7 @@ class PixelReplayBuffer:
         self.offset[idx] = np.arange(T)
         self.pos = (self.pos + T) % self.capacity
         self.fpos = (self.fpos + T + 1) % self.frame_cap
+        self.frames_written += T + 1
         self.size = min(self.size + T, self.capacity)
 
     def _stack(self, start: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -84,10 +86,20 @@ class PixelReplayBuffer:
         return Batch(obs=t(obs), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(next_obs))
 
     def state_dict(self) -> dict[str, Any]:
-        keys = ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset")
-        return {**{k: getattr(self, k).copy() for k in keys}, "size": self.size, "pos": self.pos, "fpos": self.fpos}
+        """The used part of the buffer only: a checkpoint early in a run is small.
+
+        The frames go out as a tensor view (``torch.save`` writes its bytes,
+        with no pickled copy): a full 150000-transition ring is 4.8 GB, and a
+        copy plus a pickle of it ran a 24 GB machine out of memory.
+        """
+        n, used = self.size, min(self.frames_written, self.frame_cap)
+        keys = ("action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset")
+        return {**{k: getattr(self, k)[:n].copy() for k in keys}, "frames": torch.from_numpy(self.frames[:used]),
+                "size": n, "pos": self.pos, "fpos": self.fpos, "frames_written": self.frames_written}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for k in ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset"):
-            getattr(self, k)[...] = state[k]
+            v = np.asarray(state[k])
+            getattr(self, k)[: len(v)] = v
         self.size, self.pos, self.fpos = int(state["size"]), int(state["pos"]), int(state["fpos"])
+        self.frames_written = int(state.get("frames_written", len(state["frames"])))

@@ -119,7 +119,7 @@ def _solve(C: Tensor, a: Tensor | None, b: Tensor | None, gamma: float | None) -
         value[idx] = R[:, n, m]
     P = torch.from_numpy(A).to(dtype=C.dtype, device=C.device).reshape(C.shape)
     zero = torch.zeros(batch, dtype=C.dtype, device=C.device)
-    info = SolverInfo(iterations=1, marginal_error=zero, converged=True, value=torch.from_numpy(value).to(C.dtype).reshape(batch))
+    info = SolverInfo(iterations=1, marginal_error=zero, converged=True, value=torch.from_numpy(value).to(dtype=C.dtype, device=C.device).reshape(batch))
     return P, info
 
 
@@ -248,7 +248,7 @@ def gdtw(
         best_A = torch.where(better[..., None, None], A_new, best_A)
         best_E = torch.where(better, E_new, best_E)
         A = best_A
-    zero = torch.zeros(batch, dtype=out_dtype)
+    zero = torch.zeros(batch, dtype=out_dtype, device=best_A.device)
     P = best_A.to(out_dtype)
     if not return_info:
         return P

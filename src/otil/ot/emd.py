@@ -66,7 +66,7 @@ def emd(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, return_i
     err = marginal_error(Pb, torch.from_numpy(an), torch.from_numpy(bn))
     info = SolverInfo(
         iterations=1,
-        marginal_error=err.to(C.dtype).reshape(batch),
+        marginal_error=err.to(dtype=C.dtype, device=C.device).reshape(batch),
         converged=True,
         value=plan_value(C, P),
     )

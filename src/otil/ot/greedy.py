@@ -77,5 +77,6 @@ def greedy(C: Tensor, a: Tensor | None = None, b: Tensor | None = None, *, retur
     if not return_info:
         return P
     err = marginal_error(Pn, torch.from_numpy(an), torch.from_numpy(bn))
-    info = SolverInfo(iterations=Cb.shape[-2], marginal_error=err.to(C.dtype).reshape(batch), converged=True, value=plan_value(C, P))
+    info = SolverInfo(iterations=Cb.shape[-2], marginal_error=err.to(dtype=C.dtype, device=C.device).reshape(batch),
+                      converged=True, value=plan_value(C, P))
     return P, info
