@@ -46,11 +46,19 @@ bench-sweep: setup
 	  --agent hidden_dim=256 --agent lr=1e-3 --agent seed_frames=4000 --no-progress
 	$(BIN)/otil report benchmarks/out/ablations
 
-# Remake the shipped expert and demonstration set (about 30 min on 2 CPU cores).
+# Remake the shipped experts and demonstration sets: cartpole_swingup (about 30 min on 2 CPU cores),
+# walker_walk and cheetah_run (about 80 and 100 min on one core each). Walker and cheetah demos are
+# states only (with frames they would be 27 and 15 MB); add --pixels to record the frames too.
 demos: setup
 	$(BIN)/otil rl --env dmc:cartpole_swingup --frames 200000 --hidden-dim 256 --seed 0 --out data/experts/cartpole_swingup --no-progress
-	rm -f data/experts/cartpole_swingup/checkpoint.pt data/experts/cartpole_swingup/train.csv
 	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out data/demos/cartpole_swingup.npz
+	$(BIN)/otil rl --env dmc:walker_walk --frames 500000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
+	  --seed 0 --out data/experts/walker_walk --no-progress
+	$(BIN)/otil demos --expert data/experts/walker_walk --num 10 --out data/demos/walker_walk.npz
+	$(BIN)/otil rl --env dmc:cheetah_run --frames 600000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
+	  --seed 0 --out data/experts/cheetah_run --no-progress
+	$(BIN)/otil demos --expert data/experts/cheetah_run --num 10 --out data/demos/cheetah_run.npz
+	rm -rf data/experts/*/checkpoint.pt data/experts/*/train.csv data/experts/*/tb
 
 clean:
 	rm -rf $(VENV) build site *.egg-info src/*.egg-info .pytest_cache

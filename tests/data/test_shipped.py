@@ -10,7 +10,7 @@ from otil.train.loop import evaluate
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "data")
 DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
-EXPERT = os.path.join(ROOT, "experts", "cartpole_swingup")
+WALKER_MIN = 600
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -22,13 +22,21 @@ def test_shipped_demos_load_for_states_and_pixels():
     assert st.meta["made_by"]["command"] == "otil demos"
 
 
-@pytest.mark.parametrize("episodes", [1])
-def test_shipped_expert_reaches_800(episodes):
-    from otil.envs import make
-    from otil.train.run import load_agent
+def test_shipped_walker_demos_are_states_of_their_expert():
+    d = load_demos(os.path.join(ROOT, "demos", "walker_walk.npz"), obs="states", env_id="dmc:walker_walk")
+    assert len(d) == 10 and d.observations[0].shape == (501, 24)
+    assert d.returns.min() >= WALKER_MIN  # the expert's level (docs/benchmarks.md, expert quality)
+    assert "pixels" not in d.meta["kinds"]  # states only: with frames the set would be 27 MB
 
-    agent, cfg = load_agent(EXPERT)
-    env = make(cfg["args"]["env_id"], seed=123)
+
+# the cartpole expert meets issue 3's goal (800); the walker expert is what 500k CPU frames gave
+@pytest.mark.parametrize(("task", "least"), [("cartpole_swingup", 800), ("walker_walk", WALKER_MIN)])
+def test_shipped_experts_reach_their_level(task, least):
+    from otil.envs import make
+    from otil.train.run import load_agent, run_env_kwargs
+
+    agent, cfg = load_agent(os.path.join(ROOT, "experts", task))
+    env = make(cfg["args"]["env_id"], seed=123, **run_env_kwargs(cfg["args"]))
     env.reset(seed=123)
-    assert evaluate(env, agent, episodes, 0) >= 800
+    assert evaluate(env, agent, 1, 0) >= least
     assert np.isfinite(cfg["agent_config"]["lr"])
