@@ -110,14 +110,16 @@ def test_grid_parsing_and_expansion():
     (["--grid", "cost=manhattan", "env=dmc:cartpole_swingup"], "unknown cost 'manhattan'; valid: cosine"),
     (["--grid", "method=bc", "env=dmc:cartpole_swingup"], "unknown method 'bc'; valid: otil"),
     (["--grid", "method=dac", "cost=euclidean", "env=dmc:cartpole_swingup"], "do not apply to dac"),
-    (["--suite", "cost", "--tasks", "dmc:walker_walk"], "no demonstrations for dmc:walker_walk"),
+    # a demo directory without walker_walk.npz (data/demos ships one since walker's expert)
+    (["--suite", "cost", "--tasks", "dmc:walker_walk", "--demos", "{dir}"], "no demonstrations for dmc:walker_walk"),
     (["--suite", "figure-99"], "unknown suite 'figure-99'; valid: states"),
     (["--grid", "method=otil"], "environment id None must look like PREFIX:NAME"),
     (["--grid", "env=dmc:cartpole_swingup", "obs=pixels", "--demos", "{bad}"], "no demonstrations"),
 ])
 def test_bad_sweeps_fail_before_any_cell_runs(tmp_path, capsys, argv, message):
     out = tmp_path / "s"
-    rc = main(["sweep", "--out", str(out), *[a.replace("{bad}", str(tmp_path / "none.npz")) for a in argv]])
+    args = [a.replace("{bad}", str(tmp_path / "none.npz")).replace("{dir}", str(tmp_path)) for a in argv]
+    rc = main(["sweep", "--out", str(out), *args])
     assert rc == 2 and message in capsys.readouterr().err
     assert not out.exists()
 
