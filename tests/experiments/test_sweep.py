@@ -162,7 +162,7 @@ def _sweep_process(out, *extra):
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def _wait(pred, timeout=240):
+def _wait(pred, timeout=600):  # generous: a loaded machine ran this 2.4x slower
     t = time.time()
     while not pred():
         assert time.time() - t < timeout, "timed out"
