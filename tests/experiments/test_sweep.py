@@ -233,8 +233,11 @@ def test_ray_engine_on_a_real_local_instance_stops_and_resumes(tmp_path):
     assert proc.returncode == 130, text
     m = sw.load_manifest(out)
     assert "interrupted" in states(m).values(), text
+    # a cell the stop reached before its first episode has written nothing yet (it restarts from scratch);
+    # the others stopped mid-run with a checkpoint
     stopped = {cid: json.load(open(os.path.join(out, c["dir"], "summary.json")))["frames"]
-               for cid, c in m["cells"].items() if c["state"] == "interrupted"}
+               for cid, c in m["cells"].items()
+               if c["state"] == "interrupted" and os.path.exists(os.path.join(out, c["dir"], "summary.json"))}
     assert all(0 < f < 3000 for f in stopped.values())
     res = sw.resume(out, progress=False, engine="ray")
     assert res["counts"]["done"] == 3, sw.load_manifest(out)
