@@ -247,9 +247,9 @@ def _report(args: argparse.Namespace) -> int:
         return 0
     if not args.runs:
         raise SystemExit("otil report: give SWEEP_DIR or --runs RUN_DIR ...")
-    res = report(args.runs, args.out or "report")
+    res = report(args.runs, args.out or "report", partial=args.partial)
     print(res["table"])
-    print(f"\n{res['runs']} runs; wrote " + ", ".join(res["files"]))
+    print(f"\n{res['runs']} runs ({len(res['left_out'])} unfinished left out); wrote " + ", ".join(res["files"]))
     return 0
 
 
@@ -454,6 +454,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("sweep", nargs="?", metavar="SWEEP_DIR", help="a directory made by 'otil sweep'")
     rp.add_argument("--runs", nargs="+", help="run directories, or directories holding runs (instead of SWEEP_DIR)")
     rp.add_argument("--out", default=None, help="output directory (default SWEEP_DIR/report, or ./report for --runs)")
+    rp.add_argument("--partial", action="store_true",
+                    help="with --runs: also draw runs that have not finished (in progress or interrupted), whose "
+                    "last evaluation stands in for a final return; by default they are left out and listed")
     rp.set_defaults(func=_report)
     sw = sub.add_parser(
         "sweep", help="a grid of 'otil train' runs, or a paper suite, on this machine or a Ray cluster",

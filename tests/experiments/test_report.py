@@ -1,6 +1,7 @@
 """Robust aggregates across tasks: IQM and its stratified bootstrap interval, against direct computations."""
 
 import itertools
+import os
 
 import numpy as np
 import pytest
@@ -54,3 +55,42 @@ def test_aggregate_pools_tasks_by_method():
     lo, hi = rows["x"]["iqm_ci"]
     assert lo <= rows["x"]["iqm"] <= hi
     assert rows["y"]["runs"] == 1 and rows["y"]["iqm"] == pytest.approx(0.1)
+
+
+def _run_dir(path, seed, returns, summary):
+    """A run directory as otil train leaves it: config.json, eval.csv, and summary.json once it has ended."""
+    import json
+
+    path.mkdir(parents=True)
+    (path / "config.json").write_text(json.dumps({"method": "otil", "args": {"env_id": "dmc:t", "seed": seed},
+                                                  "demos": {"mean_return": 100.0}}))
+    (path / "eval.csv").write_text("frame,eval_return\n" + "".join(f"{10 * (i + 1)},{r}\n" for i, r in enumerate(returns)))
+    if summary is not None:
+        (path / "summary.json").write_text(json.dumps(summary))
+
+
+def test_report_leaves_out_runs_that_have_not_finished(tmp_path):
+    from otil.experiments.report import report
+
+    _run_dir(tmp_path / "runs" / "s0", 0, [50, 90], {"interrupted": False})
+    _run_dir(tmp_path / "runs" / "s1", 1, [50, 70], {"interrupted": False})
+    _run_dir(tmp_path / "runs" / "s2", 2, [5], {"interrupted": True})  # stopped after one evaluation
+    _run_dir(tmp_path / "runs" / "s3", 3, [1], None)  # still running: no summary yet
+    res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
+    (row,) = res["rows"]
+    assert row["seeds"] == 2 and row["final_return"] == pytest.approx(80.0) and row["unfinished"] == 0
+    assert row["frames_to_90"] == [20, None]
+    assert sorted(os.path.basename(p) for p in res["left_out"]) == ["s2", "s3"]
+    assert "left out" in (tmp_path / "rep" / "summary.md").read_text()
+    res = report([str(tmp_path / "runs")], str(tmp_path / "rep2"), partial=True)
+    (row,) = res["rows"]
+    assert row["seeds"] == 4 and row["unfinished"] == 2 and res["left_out"] == []
+    assert "4 (2 unfinished)" in res["table"]
+
+
+def test_report_of_only_unfinished_runs_says_to_pass_partial(tmp_path):
+    from otil.experiments.report import report
+
+    _run_dir(tmp_path / "runs" / "s0", 0, [5], {"interrupted": True})
+    with pytest.raises(FileNotFoundError, match="--partial"):
+        report([str(tmp_path / "runs")], str(tmp_path / "rep"))

@@ -1,8 +1,11 @@
 """Learning curves and expert-normalised returns from run directories (``otil report``).
 
 A run directory is what ``otil train`` (or ``otil rl``) writes: ``config.json``
-and ``eval.csv``. Runs are grouped by task and method; seeds of one group are
-aggregated as the paper's figures do:
+and ``eval.csv``, and ``summary.json`` once it ends. A run still in progress (no
+summary) or stopped (``"interrupted": true``) has not finished: its last
+evaluation is not a final return, so it is left out and listed, unless asked
+for (``partial=True``, ``otil report --runs ... --partial``). Runs are grouped
+by task and method; seeds of one group are aggregated as the paper's figures do:
 
 - learning curves (Figures 4-6): the mean true return across seeds with a 90%
   confidence band, mean +- t_{0.95, n-1} * s / sqrt(n) (Student's t, since
@@ -45,6 +48,7 @@ class Run:
     frames: np.ndarray
     returns: np.ndarray
     expert_return: float | None
+    finished: bool = True  # summary.json says the run ended (not in progress, not interrupted)
 
     @property
     def final(self) -> float:
@@ -77,9 +81,14 @@ def _load(path: str) -> Run | None:
     args = cfg.get("args", {})
     method = cfg.get("method") or ("rl (true reward)" if cfg.get("command") == "rl" else "?")
     label = cfg.get("label") or method
+    try:
+        with open(os.path.join(path, "summary.json")) as f:
+            finished = not json.load(f).get("interrupted")
+    except (OSError, ValueError):  # not written yet: the run is in progress (or was killed)
+        finished = False
     return Run(path=path, env_id=args.get("env_id", "?"), method=label, seed=int(args.get("seed", 0)),
                frames=np.array([int(r["frame"]) for r in rows]), returns=np.array([float(r["eval_return"]) for r in rows]),
-               expert_return=(cfg.get("demos") or {}).get("mean_return"))
+               expert_return=(cfg.get("demos") or {}).get("mean_return"), finished=finished)
 
 
 def mean_ci(x: np.ndarray, level: float = 0.90) -> tuple[np.ndarray, np.ndarray]:
@@ -122,7 +131,8 @@ def summarize(runs: list[Run]) -> list[dict[str, Any]]:
         finals = np.array([r.final for r in rs])
         m, h = mean_ci(finals)
         row: dict[str, Any] = {"env_id": env_id, "method": method, "seeds": len(rs), "final_return": float(m),
-                               "final_return_ci": float(h), "frames": int(max(r.frames[-1] for r in rs))}
+                               "final_return_ci": float(h), "frames": int(max(r.frames[-1] for r in rs)),
+                               "unfinished": sum(not r.finished for r in rs)}
         expert = rs[0].expert_return
         if expert:
             nm, nh = mean_ci(finals / expert)
@@ -211,28 +221,42 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         norm = f"{r['normalized']:.2f} ± {r['normalized_ci']:.2f}" if "normalized" in r else "-"
         med = r.get("median_frames_to_90")
-        lines.append(f"| {r['env_id']} | {r['method']} | {r['seeds']} | {r['frames']} | "
+        seeds = f"{r['seeds']} ({r['unfinished']} unfinished)" if r.get("unfinished") else str(r["seeds"])
+        lines.append(f"| {r['env_id']} | {r['method']} | {seeds} | {r['frames']} | "
                      f"{r['final_return']:.1f} ± {r['final_return_ci']:.1f} | {norm} | {r.get('reached_90', '-')} | "
                      f"{'-' if med is None else f'{med:.0f}'} |")
     return "\n".join(lines)
 
 
-def report(paths: list[str], out: str) -> dict[str, Any]:
-    """Write ``curves.png``, ``normalized.png`` (when demos give an expert return) and ``summary.md`` to ``out``."""
-    runs = find_runs(paths)
+def report(paths: list[str], out: str, *, partial: bool = False) -> dict[str, Any]:
+    """Write ``curves.png``, ``normalized.png`` (when demos give an expert return) and ``summary.md`` to ``out``.
+
+    Runs that have not finished are left out and listed (``left_out``), or with ``partial`` drawn with the
+    others and counted in the table's seeds column.
+    """
+    found = find_runs(paths)
+    runs = found if partial else [r for r in found if r.finished]
+    left_out = [r for r in found if not r.finished and not partial]
+    if not runs:
+        raise FileNotFoundError(f"no finished runs under {', '.join(paths)}: {len(left_out)} in progress or "
+                                "interrupted; pass --partial to draw them as they are")
     os.makedirs(out, exist_ok=True)
     rows = summarize(runs)
     files = [plot_curves(runs, os.path.join(out, "curves.png"))]
     if any("normalized" in r for r in rows):
         files.append(plot_normalized(runs, os.path.join(out, "normalized.png")))
     table = markdown(rows)
+    if left_out:
+        table += "\n\nNot finished, left out (--partial draws them): " + ", ".join(
+            f"{r.path} ({r.method}, seed {r.seed}, last evaluation at {r.frames[-1]} frames)" for r in left_out)
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("# otil report\n\nRuns: " + ", ".join(paths) + "\n\n" + table + "\n\n"
                 "Bands and ± are 90% Student-t confidence intervals across seeds.\n")
     files.append(os.path.join(out, "summary.md"))
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(rows, f, indent=2)
-    return {"rows": rows, "table": table, "files": files, "runs": len(runs)}
+    return {"rows": rows, "table": table, "files": files, "runs": len(runs),
+            "left_out": [r.path for r in left_out]}
 
 
 # -- robust aggregates across tasks (Agarwal et al. 2021) ---------------------------------------------------
