@@ -231,6 +231,17 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rescore(args: argparse.Namespace) -> int:
+    from otil.experiments import rescore as rs
+
+    variants = [rs.parse_variant(v) for v in args.variant or []]
+    res = rs.rescore(args.run, variants=variants, frames=args.frames, device=args.device, progress=not args.no_progress)
+    print(rs.markdown(res))
+    if args.plot:
+        print(f"wrote {rs.plot(res, args.plot)}")
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from otil.experiments.report import report, report_sweep
     from otil.experiments.sweep import MANIFEST
@@ -445,6 +456,29 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--video", metavar="MP4", help="write the first episode to this mp4 file")
     ev.add_argument("--device", default="cpu", help="torch device")
     ev.set_defaults(func=_eval)
+    rs = sub.add_parser(
+        "rescore", help="does a reward rank the run's episodes as the true return does? (Spearman, Kendall)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Score a window of a state run's stored episodes (its checkpoint's replay) again with the "
+        "run's own rewarder or any preset with overrides, and compare each rewarder's imitation returns with the "
+        "true returns by rank correlation. Near 1: the reward orders the episodes as the task does; near 0: it "
+        "cannot tell the agent's better episodes from its worse ones, and training on it can stall. The run's own "
+        "rewarder reproduces the logged imitation returns (except SIL's, rescored with its final discriminator).",
+        epilog="examples:\n"
+        "  otil rescore --run runs/walker_otil --frames 200000:300000\n"
+        "  otil rescore --run runs/walker_otil --variant otil \\\n"
+        "      --variant euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1 --variant pwil \\\n"
+        "      --plot rescore.png")
+    rs.add_argument("--run", required=True, help="run directory of 'otil train' on states, with its checkpoint.pt")
+    rs.add_argument("--variant", action="append", metavar="[LABEL=]PRESET[,key=value...]",
+                    help="a rewarder to score with (repeatable); keys: preprocessor, cost, solver, squash, aggregate, "
+                    "top_k, scale, beta, eps, num_demos, update_every, subsample, max_iter, tol. Default: the run's own")
+    rs.add_argument("--frames", metavar="START:END", help="the episodes that ended in (START, END] frames "
+                    "(default: the last third of the stored episodes)")
+    rs.add_argument("--plot", metavar="PNG", help="write a scatter of imitation against true return per rewarder")
+    rs.add_argument("--device", default="cpu", help="torch device for the rewarders")
+    rs.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rs.set_defaults(func=_rescore)
     rp = sub.add_parser("report", help="figures and tables of a sweep, or of run directories",
                         description="Group runs by task and method and draw learning curves (mean, 90%% confidence "
                         "band across seeds; Figures 4-6), expert-normalised final returns (Figures 7-12), a "

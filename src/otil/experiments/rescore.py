@@ -1,0 +1,291 @@
+"""Reward ranking: does an imitation reward order a run's episodes as the true reward does?
+
+An agent that maximises an imitation reward improves on the task only while
+that reward tells its better episodes from its worse ones. ``otil rescore``
+measures this on a finished (or checkpointed) run. The run's checkpoint holds
+its replay buffer, so the observations of its last episodes, in order. A window
+of those episodes is scored again by one or more rewarders: the run's own, or
+any preset with overrides (the parts of Table 1, as in Figures 7-12). For each
+rewarder it compares the episodes' imitation returns ``R_imit = sum_t r_t``
+(Eq. (5), squashed and aggregated) with their true returns by
+
+- Spearman's rank correlation rho (Pearson's correlation of the ranks), and
+- Kendall's tau (the share of concordant minus discordant episode pairs).
+
+rho near 1 means the reward ranks the episodes as the task does. rho near 0,
+on a window where the true returns still vary, means the reward cannot tell
+them apart; a learning curve that levels off below the expert there is then
+explained by the reward, not by the RL backbone. The logged imitation returns
+(what the agent was trained on, row "logged") come first.
+
+How episodes are scored: in their order, through the rewarder as in training
+(``observe`` the episode, then transform). The rewarders are stateless except
+for their preprocessor:
+
+- ``expert_standardize``, ``identity``: fixed. The run's own rewarder then
+  gives exactly the logged imitation returns.
+- ``agent_standardize`` at P = 1 (the default): the statistics of the scored
+  episode itself, so also exactly the logged returns. At P > 1 the statistics
+  are refreshed every P episodes from the window's start.
+- ``discriminator`` (SIL): only the run's own, loaded from its checkpoint and
+  held fixed. This is the final reward applied to past episodes, so it is not
+  what each episode was trained on.
+
+Encoder preprocessors and pixel runs are not supported: a state run's replay
+holds each episode's observations, while the pixel replay keeps frames only.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from otil.train import checkpoint as ckpt
+
+#: reward overrides a variant may set, with their types (as ``otil train``'s flags)
+OVERRIDE_TYPES: dict[str, type] = {
+    "preprocessor": str, "cost": str, "solver": str, "squash": str, "aggregate": str, "top_k": int,
+    "scale": float, "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int,
+    "max_iter": int, "tol": float,
+}
+_UNSUPPORTED_PRE = ("target_encoder", "encoder", "random_encoder")
+
+
+class RescoreError(ValueError):
+    """A run or a rewarder variant that cannot be rescored; the message says why and what to do."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A rewarder to score with: a preset of Table 1 and overrides of its parts."""
+
+    label: str
+    preset: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+def parse_variant(text: str) -> Variant:
+    """``"LABEL=PRESET[,key=value,...]"`` or ``"PRESET[,key=value,...]"``.
+
+    E.g. ``"euclid+expert=otil,cost=euclidean,preprocessor=expert_standardize"``.
+    Keys are the reward overrides (``OVERRIDE_TYPES``); values are converted to their type.
+    """
+    from otil.rewards import PRESETS
+
+    head, *pairs = [p.strip() for p in text.split(",")]
+    label, _, preset = head.rpartition("=")
+    label = label or text
+    if preset not in PRESETS:
+        raise RescoreError(f"variant {text!r}: unknown preset {preset!r}; valid: {', '.join(PRESETS)} "
+                           "(form: LABEL=PRESET,key=value,...)")
+    overrides: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in OVERRIDE_TYPES:
+            raise RescoreError(f"variant {text!r}: {pair!r} is not key=value with key one of {', '.join(OVERRIDE_TYPES)}")
+        try:
+            overrides[key] = OVERRIDE_TYPES[key](value.strip())
+        except ValueError as exc:
+            raise RescoreError(f"variant {text!r}: {key} must be a {OVERRIDE_TYPES[key].__name__}, got {value!r}") from exc
+    return Variant(label=label, preset=preset, overrides=overrides)
+
+
+def replay_episodes(replay: dict[str, Any], lengths: list[int]) -> list[np.ndarray]:
+    """The last episodes held by a saved replay buffer, oldest first, as arrays ``(T, d)`` of ``next_obs``.
+
+    ``replay`` is ``ReplayBuffer.state_dict()``; ``lengths`` are the run's episode
+    lengths in agent steps, in order (train.csv). Storage is a ring: the oldest
+    transition sits at ``pos`` once the buffer is full. Episodes end where
+    ``steps_left`` is 1. The oldest one may have lost its start to the ring, which
+    ``steps_left`` cannot show, so each episode is matched against its logged
+    length and the first mismatch (going back in time) ends the list.
+    """
+    size, pos = int(replay["size"]), int(replay["pos"])
+    order = np.roll(np.arange(size), -pos)  # not yet full: pos == size, and this is the identity
+    steps_left = np.asarray(replay["steps_left"])[order]
+    next_obs = np.asarray(replay["next_obs"])[order]
+    episodes: list[np.ndarray] = []
+    stop = size
+    for length in reversed(lengths):
+        start = stop - length
+        if start < 0 or steps_left[start] != length or steps_left[stop - 1] != 1:
+            break  # the oldest episode lost its start to the ring (or the log and the buffer disagree)
+        episodes.append(next_obs[start:stop])
+        stop = start
+    return episodes[::-1]
+
+
+def _run_rewarder_variant(cfg: dict[str, Any]) -> Variant | None:
+    r = cfg.get("rewarder") or {}
+    if cfg.get("method") == "dac" or "preset" not in r:
+        return None
+    return Variant(label=f"{r['preset']} (the run's)", preset=r["preset"],
+                   overrides={k: r[k] for k in r.get("overrides", [])})
+
+
+def _frames_window(text: str | None) -> tuple[int | None, int | None]:
+    if text is None:
+        return None, None
+    lo, sep, hi = text.partition(":")
+    try:
+        return (int(float(lo)) if lo else None), (int(float(hi)) if hi else None)
+    except ValueError:
+        raise RescoreError(f"frames window must be START:END in frames (either may be left out), got {text!r}") from None
+
+
+def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str | tuple[int | None, int | None] | None = None,
+            device: str = "cpu", progress: bool = True) -> dict[str, Any]:
+    """Score a window of ``run_dir``'s stored episodes with ``variants`` (default: the run's own rewarder).
+
+    ``frames``: ``"START:END"`` (or a tuple) selects the episodes that ended in
+    (START, END] frames; default the last third of the stored episodes. Returns
+    ``{"run", "frames", "episodes", "true", "rows"}``: ``rows[0]`` is the logged
+    imitation return, then one row per variant with ``label``, ``spec``,
+    ``returns``, ``spearman``, ``kendall`` and ``seconds_per_episode``.
+    """
+    from scipy.stats import kendalltau, spearmanr
+
+    from otil.data import load_demos
+    from otil.data.demos import file_sha256
+    from otil.rewards import RewarderInputError, make_rewarder, resolve_config
+
+    cfg_path, ckpt_path = os.path.join(run_dir, "config.json"), os.path.join(run_dir, ckpt.CHECKPOINT)
+    if not os.path.exists(cfg_path):
+        raise RescoreError(f"{run_dir} has no config.json: not an otil run directory")
+    with open(cfg_path) as f:
+        cfg = json.load(f)
+    if cfg.get("command") != "train":
+        raise RescoreError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil train': it has no imitation reward")
+    if cfg.get("obs") != "states":
+        raise RescoreError(f"{run_dir} learns from {cfg.get('obs')}; rescore works on state runs only "
+                           "(the pixel replay keeps frames, not each episode's observations)")
+    if not os.path.exists(ckpt_path):
+        raise RescoreError(f"{run_dir} has no {ckpt.CHECKPOINT} (runs write one every --checkpoint-every frames and at the end)")
+    own = _run_rewarder_variant(cfg)
+    variants = list(variants) if variants else ([own] if own else [])
+    if not variants:
+        raise RescoreError(f"{run_dir} is a dac run, whose discriminator reward is not an OT rewarder; "
+                           "give rewarders to score its episodes with, e.g. --variant otil")
+    for v in variants:
+        try:
+            pre = resolve_config(v.preset, pixels=False, setting=cfg.get("setting"), overrides=v.overrides)["preprocessor"]
+        except RewarderInputError as exc:
+            raise RescoreError(f"variant {v.label!r}: {exc}") from exc
+        if pre in _UNSUPPORTED_PRE:
+            raise RescoreError(f"variant {v.label!r}: preprocessor {pre!r} needs the agent's encoder; rescore supports "
+                               "identity, expert_standardize, agent_standardize and (the run's own) discriminator")
+        if pre == "discriminator" and (own is None or (v.preset, v.overrides) != (own.preset, own.overrides)):
+            raise RescoreError(f"variant {v.label!r} needs a trained discriminator; only the run's own sil rewarder "
+                               "(saved in its checkpoint) can be rescored")
+
+    with open(os.path.join(run_dir, "train.csv")) as f:
+        rows = list(csv.DictReader(f))
+    state = ckpt.load(ckpt_path)
+    rows = rows[: int(state["counters"]["episode"])]  # the log may run past an older checkpoint
+    lengths = [int(r["length"]) for r in rows]
+    stored = replay_episodes(state["replay"], lengths)
+    first = len(rows) - len(stored)
+    end_frames = np.array([int(r["frame"]) for r in rows[first:]])
+    lo, hi = frames if isinstance(frames, tuple) else _frames_window(frames)
+    if lo is None and hi is None:
+        pick = np.arange(len(stored))[-max(len(stored) // 3, 1):]
+    else:
+        pick = np.flatnonzero((end_frames > (lo if lo is not None else -1)) & (end_frames <= (hi if hi is not None else np.inf)))
+    if len(pick) < 3:
+        have = f"{int(end_frames[0])}-{int(end_frames[-1])}" if len(end_frames) else "none"
+        window = "default (the last third)" if lo is None and hi is None else \
+            f"{'' if lo is None else lo}:{'' if hi is None else hi}"
+        raise RescoreError(f"the frames window {window} holds {len(pick)} stored episode(s); need at least 3 "
+                           f"(the checkpoint holds episodes ending at frames {have})")
+    episodes = [stored[i] for i in pick]
+    idx = first + pick
+    true = np.array([float(rows[i]["true_return"]) for i in idx])
+    logged = np.array([float(rows[i]["imitation_return"]) for i in idx])
+    if np.ptp(true) == 0:
+        raise RescoreError("every episode in the window has the same true return; there is nothing to rank")
+
+    demos_cfg = cfg["demos"]
+    if not os.path.exists(demos_cfg["path"]):
+        raise RescoreError(f"the run's demos {demos_cfg['path']} are gone; rescore needs them")
+    if file_sha256(demos_cfg["path"]) != demos_cfg["sha256"]:
+        raise RescoreError(f"{demos_cfg['path']} changed since the run; rescore needs the demos it was trained on")
+    repeat = max(int(rows[0]["frame"]) // max(int(rows[0]["step"]), 1), 1)
+    demos = load_demos(demos_cfg["path"], obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
+
+    def stats(x: np.ndarray) -> tuple[float, float]:
+        if np.ptp(x) == 0:
+            return 0.0, 0.0
+        return float(spearmanr(x, true)[0]), float(kendalltau(x, true)[0])
+
+    out_rows = [{"label": "logged", "spec": "as trained", "returns": logged, **dict(zip(("spearman", "kendall"), stats(logged))),
+                 "seconds_per_episode": None}]
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
+    for v in variants:
+        rewarder = make_rewarder(v.preset, demos, setting=cfg.get("setting"), device=device,
+                                 seed=int(cfg["args"].get("seed", 0)), **v.overrides)
+        if rewarder.config.preprocessor == "discriminator":
+            rewarder.load_state_dict(state["rewarder"]["rewarder"])
+        t0 = time.perf_counter()
+        returns = []
+        for ep in episodes:
+            returns.append(float(np.sum(rewarder(ep), dtype=np.float64)))
+            bar.update(1)
+        returns_arr = np.array(returns)
+        spec = ",".join([v.preset, *(f"{k}={val}" for k, val in v.overrides.items())])
+        out_rows.append({"label": v.label, "spec": spec, "returns": returns_arr,
+                         **dict(zip(("spearman", "kendall"), stats(returns_arr))),
+                         "seconds_per_episode": (time.perf_counter() - t0) / len(episodes)})
+    bar.close()
+    return {"run": run_dir, "frames": (int(end_frames[pick[0]]), int(end_frames[pick[-1]])), "episodes": len(episodes),
+            "true": true, "rows": out_rows}
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The result as a Markdown table, with the window's true returns above it."""
+    t = result["true"]
+    lines = [f"{result['episodes']} episodes ending at frames {result['frames'][0]}-{result['frames'][1]}, "
+             f"true return {t.mean():.1f} +- {t.std():.1f} (min {t.min():.1f}, max {t.max():.1f})", "",
+             "| rewarder | spec | Spearman rho | Kendall tau | mean imitation return | s / episode |",
+             "|---|---|---:|---:|---:|---:|"]
+    for r in result["rows"]:
+        sec = "" if r["seconds_per_episode"] is None else f"{r['seconds_per_episode']:.3f}"
+        lines.append(f"| {r['label']} | {r['spec']} | {r['spearman']:+.2f} | {r['kendall']:+.2f} | "
+                     f"{r['returns'].mean():.3g} | {sec} |")
+    return "\n".join(lines)
+
+
+def plot(result: dict[str, Any], path: str) -> str:
+    """One scatter per rewarder: imitation return against true return, with rho in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["rows"]
+    cols = min(len(rows), 4)
+    nrows = -(-len(rows) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.2 * cols, 2.9 * nrows), squeeze=False)
+    for ax, r in zip(axes.flat, rows):
+        ax.scatter(result["true"], r["returns"], s=10, alpha=0.7)
+        ax.set_title(f"{r['label']}\nrho = {r['spearman']:+.2f}", fontsize=9)
+        ax.set_xlabel("true return", fontsize=8)
+        ax.set_ylabel("imitation return", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(rows):]:
+        ax.axis("off")
+    fig.suptitle(f"{os.path.basename(os.path.normpath(result['run']))}: frames {result['frames'][0]}-{result['frames'][1]}",
+                 fontsize=9)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

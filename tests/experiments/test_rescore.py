@@ -1,0 +1,118 @@
+"""otil rescore: episodes out of a saved replay, the run's own rewarder reproducing its logs, rank correlations."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from otil.cli import main
+from otil.data.replay import ReplayBuffer
+from otil.experiments.rescore import RescoreError, Variant, parse_variant, replay_episodes, rescore
+from otil.train.imitate import imitate
+from otil.train.quickstart import SHIPPED_DEMOS
+
+
+def test_replay_episodes_are_the_intact_last_episodes_in_order():
+    buf = ReplayBuffer(capacity=25, obs_shape=(2,), action_shape=(1,))
+    lengths, record = [7, 5, 9, 6, 4], []
+    for e, T in enumerate(lengths):
+        nxt = np.stack([np.full(T, e), np.arange(T)], 1).astype(np.float32)
+        record.append(nxt)
+        buf.add_episode(obs=nxt - 1, action=np.zeros((T, 1)), reward=np.zeros(T), next_obs=nxt, terminated=False)
+        got = replay_episodes(buf.state_dict(), lengths[: e + 1])
+        # what fits: the newest episodes whose every transition is still stored
+        keep, total = [], 0
+        for i in range(e, -1, -1):
+            total += lengths[i]
+            if total > 25:
+                break
+            keep.insert(0, i)
+        assert [int(g[0, 0]) for g in got] == keep
+        for g, i in zip(got, keep):
+            np.testing.assert_array_equal(g, record[i])
+    assert buf.pos != 0 and len(buf) == 25  # the ring wrapped: episode 1 lost its start and is left out
+
+
+def test_parse_variant():
+    v = parse_variant("euclid=otil,cost=euclidean,top_k=2,eps=0.1")
+    assert v == Variant(label="euclid", preset="otil", overrides={"cost": "euclidean", "top_k": 2, "eps": 0.1})
+    assert parse_variant("pwil") == Variant(label="pwil", preset="pwil")
+    with pytest.raises(RescoreError, match="unknown preset 'ot'.*valid: otil"):
+        parse_variant("ot,cost=cosine")
+    with pytest.raises(RescoreError, match="'colour=red' is not key=value with key one of preprocessor"):
+        parse_variant("otil,colour=red")
+    with pytest.raises(RescoreError, match="top_k must be a int, got 'three'"):
+        parse_variant("otil,top_k=three")
+
+
+@pytest.fixture(scope="module")
+def otil_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("rescore") / "otil")
+    imitate(env_id="dmc:cartpole_swingup", demos=SHIPPED_DEMOS, out=out, method="otil", frames=4000, eval_every=4000,
+            eval_episodes=1, progress=False, agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 64})
+    return out
+
+
+def _ranks(x):
+    return np.argsort(np.argsort(x)).astype(float)
+
+
+def test_the_runs_own_rewarder_reproduces_the_logged_imitation_returns(otil_run):
+    res = rescore(otil_run, frames="0:4000", progress=False,
+                  variants=[parse_variant("own=otil"), parse_variant("euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1")])
+    logged, own, euclid = res["rows"]
+    assert res["episodes"] == 4 and res["frames"] == (1000, 4000)
+    np.testing.assert_allclose(own["returns"], logged["returns"], rtol=1e-4)  # agent statistics at P = 1: per episode
+    assert not np.allclose(euclid["returns"], logged["returns"], rtol=1e-2)
+    for row in res["rows"]:  # Spearman = Pearson correlation of the ranks (no ties here)
+        assert row["spearman"] == pytest.approx(np.corrcoef(_ranks(row["returns"]), _ranks(res["true"]))[0, 1])
+    # default: the run's own rewarder; and the default window (the last third: 1 episode) is too short
+    assert rescore(otil_run, frames=(1000, None), progress=False)["rows"][1]["label"] == "otil (the run's)"
+    with pytest.raises(RescoreError, match="holds 1 stored episode.*need at least 3.*frames 1000-4000"):
+        rescore(otil_run, progress=False)
+
+
+def test_rescore_cli_prints_the_table_and_draws_the_scatter(otil_run, tmp_path, capsys):
+    png = str(tmp_path / "r.png")
+    assert main(["rescore", "--run", otil_run, "--frames", "0:4000", "--variant", "pwil", "--plot", png, "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "| logged | as trained |" in out and "| pwil | pwil |" in out and "4 episodes ending at frames 1000-4000" in out
+    assert os.path.getsize(png) > 10_000
+
+
+@pytest.mark.parametrize("variant, message", [
+    ("sil", "needs a trained discriminator; only the run's own sil"),
+    ("otil,preprocessor=target_encoder", "needs the agent's encoder"),
+    ("otil,cost=manhattan", "unknown cost 'manhattan'; valid: cosine"),
+])
+def test_variants_that_cannot_be_rescored(otil_run, variant, message):
+    with pytest.raises(RescoreError, match=message):
+        rescore(otil_run, variants=[parse_variant(variant)], progress=False)
+
+
+def test_runs_that_cannot_be_rescored(otil_run, tmp_path, capsys):
+    def copy(name, edit=None, drop=None):
+        d = str(tmp_path / name)
+        shutil.copytree(otil_run, d)
+        if edit:
+            cfg = json.load(open(os.path.join(d, "config.json")))
+            edit(cfg)
+            json.dump(cfg, open(os.path.join(d, "config.json"), "w"))
+        if drop:
+            os.remove(os.path.join(d, drop))
+        return d
+
+    cases = [
+        (copy("rl", edit=lambda c: c.update(command="rl")), "made by 'otil rl', not 'otil train'"),
+        (copy("pix", edit=lambda c: c.update(obs="pixels")), "state runs only"),
+        (copy("dac", edit=lambda c: c.update(method="dac", rewarder={})), "dac run.*e.g. --variant otil"),
+        (copy("nockpt", drop="checkpoint.pt"), "has no checkpoint.pt"),
+        (str(tmp_path), "no config.json"),
+    ]
+    for run_dir, message in cases:
+        with pytest.raises(RescoreError, match=message):
+            rescore(run_dir, frames="0:4000", progress=False)
+    assert main(["rescore", "--run", cases[0][0]]) == 2
+    assert "otil rescore: error:" in capsys.readouterr().err
