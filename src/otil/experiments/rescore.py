@@ -219,13 +219,11 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     repeat = max(int(rows[0]["frame"]) // max(int(rows[0]["step"]), 1), 1)
     demos = load_demos(demos_cfg["path"], obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
 
-    def stats(x: np.ndarray) -> tuple[float, float]:
-        if np.ptp(x) == 0:
-            return 0.0, 0.0
-        return float(spearmanr(x, true)[0]), float(kendalltau(x, true)[0])
+    def row(label: str, spec: str, returns: np.ndarray, seconds: float | None) -> dict[str, Any]:
+        rho, tau = (0.0, 0.0) if np.ptp(returns) == 0 else (float(spearmanr(returns, true)[0]), float(kendalltau(returns, true)[0]))
+        return {"label": label, "spec": spec, "returns": returns, "spearman": rho, "kendall": tau, "seconds_per_episode": seconds}
 
-    out_rows = [{"label": "logged", "spec": "as trained", "returns": logged, **dict(zip(("spearman", "kendall"), stats(logged))),
-                 "seconds_per_episode": None}]
+    out_rows = [row("logged", "as trained", logged, None)]
     from tqdm import tqdm
 
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
@@ -239,11 +237,8 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         for ep in episodes:
             returns.append(float(np.sum(rewarder(ep), dtype=np.float64)))
             bar.update(1)
-        returns_arr = np.array(returns)
         spec = ",".join([v.preset, *(f"{k}={val}" for k, val in v.overrides.items())])
-        out_rows.append({"label": v.label, "spec": spec, "returns": returns_arr,
-                         **dict(zip(("spearman", "kendall"), stats(returns_arr))),
-                         "seconds_per_episode": (time.perf_counter() - t0) / len(episodes)})
+        out_rows.append(row(v.label, spec, np.array(returns), (time.perf_counter() - t0) / len(episodes)))
     bar.close()
     return {"run": run_dir, "frames": (int(end_frames[pick[0]]), int(end_frames[pick[-1]])), "episodes": len(episodes),
             "true": true, "rows": out_rows}
