@@ -46,14 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from otil.rewards.presets import OVERRIDE_TYPES
 from otil.train import checkpoint as ckpt
 
-#: reward overrides a variant may set, with their types (as ``otil train``'s flags)
-OVERRIDE_TYPES: dict[str, type] = {
-    "preprocessor": str, "cost": str, "solver": str, "squash": str, "aggregate": str, "top_k": int,
-    "scale": float, "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int,
-    "max_iter": int, "tol": float,
-}
 _UNSUPPORTED_PRE = ("target_encoder", "encoder", "random_encoder")
 
 

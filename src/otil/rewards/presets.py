@@ -34,10 +34,12 @@ PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
 #: reward scale alpha of Table 2, by setting
 SCALES = {"states": 10.0, "pixels": 200.0, "atari": 1000.0}
 
-OVERRIDES = (
-    "preprocessor", "cost", "solver", "squash", "aggregate", "top_k", "scale", "beta", "eps",
-    "num_demos", "update_every", "subsample", "max_iter", "tol",
-)
+#: every rewarder override, with the type of its value
+OVERRIDE_TYPES: dict[str, type] = {
+    "preprocessor": str, "cost": str, "solver": str, "squash": str, "aggregate": str, "top_k": int, "scale": float,
+    "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int, "max_iter": int, "tol": float,
+}
+OVERRIDES = tuple(OVERRIDE_TYPES)
 
 _CHOICES = {
     "preprocessor": PREPROCESSORS,
