@@ -463,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
         "run's own rewarder or any preset with overrides, and compare each rewarder's imitation returns with the "
         "true returns by rank correlation. Near 1: the reward orders the episodes as the task does; near 0: it "
         "cannot tell the agent's better episodes from its worse ones, and training on it can stall. The run's own "
-        "rewarder reproduces the logged imitation returns (except SIL's, rescored with its final discriminator).",
+        "rewarder reproduces the logged imitation returns (SIL's and DAC's are rescored with their final discriminator).",
         epilog="examples:\n"
         "  otil rescore --run runs/walker_otil --frames 200000:300000\n"
         "  otil rescore --run runs/walker_otil --variant otil \\\n"
@@ -471,8 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
         "      --plot rescore.png")
     rs.add_argument("--run", required=True, help="run directory of 'otil train' on states, with its checkpoint.pt")
     rs.add_argument("--variant", action="append", metavar="[LABEL=]PRESET[,key=value...]",
-                    help="a rewarder to score with (repeatable); keys: preprocessor, cost, solver, squash, aggregate, "
-                    "top_k, scale, beta, eps, num_demos, update_every, subsample, max_iter, tol. Default: the run's own")
+                    help="a rewarder to score with (repeatable). PRESET: otil, pwil, sil, gwil, gdtw, or dac (a dac "
+                    "run's own discriminator); keys: preprocessor, cost, solver, squash, aggregate, top_k, scale, beta, "
+                    "eps, num_demos, update_every, subsample, max_iter, tol. Default: the run's own rewarder")
     rs.add_argument("--frames", metavar="START:END", help="the episodes that ended in (START, END] frames "
                     "(default: the last third of the stored episodes)")
     rs.add_argument("--plot", metavar="PNG", help="write a scatter of imitation against true return per rewarder")

@@ -83,7 +83,8 @@ def test_rescore_cli_prints_the_table_and_draws_the_scatter(otil_run, tmp_path, 
 
 
 @pytest.mark.parametrize("variant, message", [
-    ("sil", "needs a trained discriminator; only the run's own sil"),
+    ("sil", "needs a trained discriminator; only the run.s own sil"),
+    ("dac", "needs a trained DAC discriminator"),
     ("otil,preprocessor=target_encoder", "needs the agent's encoder"),
     ("otil,cost=manhattan", "unknown cost 'manhattan'; valid: cosine"),
 ])
@@ -107,7 +108,7 @@ def test_runs_that_cannot_be_rescored(otil_run, tmp_path, capsys):
     cases = [
         (copy("rl", edit=lambda c: c.update(command="rl")), "made by 'otil rl', not 'otil train'"),
         (copy("pix", edit=lambda c: c.update(obs="pixels")), "state runs only"),
-        (copy("dac", edit=lambda c: c.update(method="dac", rewarder={})), "dac run.*e.g. --variant otil"),
+        (copy("norew", edit=lambda c: c.update(rewarder={})), "records no rewarder.*e.g. --variant otil"),
         (copy("nockpt", drop="checkpoint.pt"), "has no checkpoint.pt"),
         (str(tmp_path), "no config.json"),
     ]
@@ -116,3 +117,16 @@ def test_runs_that_cannot_be_rescored(otil_run, tmp_path, capsys):
             rescore(run_dir, frames="0:4000", progress=False)
     assert main(["rescore", "--run", cases[0][0]]) == 2
     assert "otil rescore: error:" in capsys.readouterr().err
+
+
+def test_a_dac_run_is_rescored_with_its_final_discriminator(tmp_path):
+    out = str(tmp_path / "dac")
+    imitate(env_id="dmc:cartpole_swingup", demos=SHIPPED_DEMOS, out=out, method="dac", frames=3000, eval_every=3000,
+            eval_episodes=1, progress=False, agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 64})
+    res = rescore(out, frames="0:3000", progress=False)
+    logged, own = res["rows"]
+    assert own["label"] == "dac (the run's)" and res["episodes"] == 3
+    # the last episode was scored by the discriminator the checkpoint holds; earlier ones by older ones
+    assert own["returns"][-1] == pytest.approx(logged["returns"][-1], rel=1e-4)
+    assert not np.allclose(own["returns"][0], logged["returns"][0], rtol=1e-3)
+    assert rescore(out, frames="0:3000", variants=[parse_variant("otil")], progress=False)["rows"][1]["label"] == "otil"

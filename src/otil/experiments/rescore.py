@@ -27,9 +27,10 @@ for their preprocessor:
 - ``agent_standardize`` at P = 1 (the default): the statistics of the scored
   episode itself, so also exactly the logged returns. At P > 1 the statistics
   are refreshed every P episodes from the window's start.
-- ``discriminator`` (SIL): only the run's own, loaded from its checkpoint and
-  held fixed. This is the final reward applied to past episodes, so it is not
-  what each episode was trained on.
+- ``discriminator`` (SIL), and DAC's discriminator (variant ``dac``): only
+  the run's own, loaded from its checkpoint and held fixed. This is the final
+  reward applied to past episodes, so it is not what each episode was trained
+  on.
 
 Encoder preprocessors and pixel runs are not supported: a state run's replay
 holds each episode's observations, while the pixel replay keeps frames only.
@@ -76,9 +77,11 @@ def parse_variant(text: str) -> Variant:
     head, *pairs = [p.strip() for p in text.split(",")]
     label, _, preset = head.rpartition("=")
     label = label or text
-    if preset not in PRESETS:
-        raise RescoreError(f"variant {text!r}: unknown preset {preset!r}; valid: {', '.join(PRESETS)} "
+    if preset not in (*PRESETS, "dac"):
+        raise RescoreError(f"variant {text!r}: unknown preset {preset!r}; valid: {', '.join(PRESETS)}, dac "
                            "(form: LABEL=PRESET,key=value,...)")
+    if preset == "dac" and pairs:
+        raise RescoreError(f"variant {text!r}: dac takes no overrides (it is the run's own discriminator)")
     overrides: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -119,7 +122,9 @@ def replay_episodes(replay: dict[str, Any], lengths: list[int]) -> list[np.ndarr
 
 def _run_rewarder_variant(cfg: dict[str, Any]) -> Variant | None:
     r = cfg.get("rewarder") or {}
-    if cfg.get("method") == "dac" or "preset" not in r:
+    if cfg.get("method") == "dac" and r.get("method") == "dac":
+        return Variant(label="dac (the run's)", preset="dac")
+    if "preset" not in r:
         return None
     return Variant(label=f"{r['preset']} (the run's)", preset=r["preset"],
                    overrides={k: r[k] for k in r.get("overrides", [])})
@@ -150,6 +155,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     from otil.data import load_demos
     from otil.data.demos import file_sha256
     from otil.rewards import RewarderInputError, make_rewarder, resolve_config
+    from otil.rewards.adversarial import DACRewarder
 
     cfg_path, ckpt_path = os.path.join(run_dir, "config.json"), os.path.join(run_dir, ckpt.CHECKPOINT)
     if not os.path.exists(cfg_path):
@@ -166,9 +172,14 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     own = _run_rewarder_variant(cfg)
     variants = list(variants) if variants else ([own] if own else [])
     if not variants:
-        raise RescoreError(f"{run_dir} is a dac run, whose discriminator reward is not an OT rewarder; "
-                           "give rewarders to score its episodes with, e.g. --variant otil")
+        raise RescoreError(f"{run_dir} records no rewarder in its config.json; give rewarders to score its "
+                           "episodes with, e.g. --variant otil")
     for v in variants:
+        if v.preset == "dac":
+            if own is None or own.preset != "dac":
+                raise RescoreError(f"variant {v.label!r} needs a trained DAC discriminator; only a dac run's own "
+                                   "(saved in its checkpoint) can be rescored")
+            continue
         try:
             pre = resolve_config(v.preset, pixels=False, setting=cfg.get("setting"), overrides=v.overrides)["preprocessor"]
         except RewarderInputError as exc:
@@ -223,9 +234,13 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
 
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
     for v in variants:
-        rewarder = make_rewarder(v.preset, demos, setting=cfg.get("setting"), device=device,
-                                 seed=int(cfg["args"].get("seed", 0)), **v.overrides)
-        if rewarder.config.preprocessor == "discriminator":
+        seed = int(cfg["args"].get("seed", 0))
+        if v.preset == "dac":
+            kw = {k: cfg["rewarder"][k] for k in ("grad_penalty", "lr", "batch_size", "update_every", "hidden")}
+            rewarder: Any = DACRewarder(demos=demos, device=device, seed=seed, **kw)
+        else:
+            rewarder = make_rewarder(v.preset, demos, setting=cfg.get("setting"), device=device, seed=seed, **v.overrides)
+        if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])
         t0 = time.perf_counter()
         returns = []
