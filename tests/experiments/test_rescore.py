@@ -72,6 +72,8 @@ def test_the_runs_own_rewarder_reproduces_the_logged_imitation_returns(otil_run)
     assert rescore(otil_run, frames=(1000, None), progress=False)["rows"][1]["label"] == "otil (the run's)"
     with pytest.raises(RescoreError, match="holds 1 stored episode.*need at least 3.*frames 1000-4000"):
         rescore(otil_run, progress=False)
+    with pytest.raises(RescoreError, match="frames window must be START:END"):
+        rescore(otil_run, frames="3000", progress=False)
 
 
 def test_rescore_cli_prints_the_table_and_draws_the_scatter(otil_run, tmp_path, capsys):

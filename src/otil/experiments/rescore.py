@@ -135,6 +135,8 @@ def _frames_window(text: str | None) -> tuple[int | None, int | None]:
         return None, None
     lo, sep, hi = text.partition(":")
     try:
+        if not sep:
+            raise ValueError
         return (int(float(lo)) if lo else None), (int(float(hi)) if hi else None)
     except ValueError:
         raise RescoreError(f"frames window must be START:END in frames (either may be left out), got {text!r}") from None
