@@ -135,11 +135,11 @@ def _frames_window(text: str | None) -> tuple[int | None, int | None]:
         return None, None
     lo, sep, hi = text.partition(":")
     try:
-        if not sep:
-            raise ValueError
-        return (int(float(lo)) if lo else None), (int(float(hi)) if hi else None)
+        if sep:
+            return (int(float(lo)) if lo else None), (int(float(hi)) if hi else None)
     except ValueError:
-        raise RescoreError(f"frames window must be START:END in frames (either may be left out), got {text!r}") from None
+        pass
+    raise RescoreError(f"frames window must be START:END in frames (either may be left out), got {text!r}")
 
 
 def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str | tuple[int | None, int | None] | None = None,
@@ -153,11 +153,12 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     ``returns``, ``spearman``, ``kendall`` and ``seconds_per_episode``.
     """
     from scipy.stats import kendalltau, spearmanr
+    from tqdm import tqdm
 
     from otil.data import load_demos
     from otil.data.demos import file_sha256
-    from otil.rewards import RewarderInputError, make_rewarder, resolve_config
-    from otil.rewards.adversarial import DACRewarder
+    from otil.rewards import RewarderInputError, resolve_config
+    from otil.train.imitate import make_method_rewarder
 
     cfg_path, ckpt_path = os.path.join(run_dir, "config.json"), os.path.join(run_dir, ckpt.CHECKPOINT)
     if not os.path.exists(cfg_path):
@@ -232,16 +233,12 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         return {"label": label, "spec": spec, "returns": returns, "spearman": rho, "kendall": tau, "seconds_per_episode": seconds}
 
     out_rows = [row("logged", "as trained", logged, None)]
-    from tqdm import tqdm
-
+    seed = int(cfg["args"].get("seed", 0))
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
     for v in variants:
-        seed = int(cfg["args"].get("seed", 0))
-        if v.preset == "dac":
-            kw = {k: cfg["rewarder"][k] for k in ("grad_penalty", "lr", "batch_size", "update_every", "hidden")}
-            rewarder: Any = DACRewarder(demos=demos, device=device, seed=seed, **kw)
-        else:
-            rewarder = make_rewarder(v.preset, demos, setting=cfg.get("setting"), device=device, seed=seed, **v.overrides)
+        # as otil train builds it; no agent: the encoder preprocessors were refused above
+        rewarder = make_method_rewarder(v.preset, demos, agent=None, setting=cfg.get("setting"), device=device,
+                                        seed=seed, overrides=v.overrides)
         if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])
         t0 = time.perf_counter()
