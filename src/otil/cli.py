@@ -20,6 +20,8 @@ import numpy as np
 
 from otil import __version__
 
+DEFAULT_FRAMES = 100_000  # otil rl / otil train budget when --frames is not given
+
 
 def toy_trajectory(T: int, *, angle: float, noise: float = 0.0, seed: int = 0) -> np.ndarray:
     """A point moving at unit speed from the origin in direction ``angle`` (Figure 3's trajectories)."""
@@ -73,12 +75,12 @@ def _rl(args: argparse.Namespace) -> int:
     from otil.train.run import resume_rl, rl
 
     if args.resume:
-        summary = resume_rl(args.resume, progress=not args.no_progress)
+        summary = resume_rl(args.resume, frames=args.frames, progress=not args.no_progress)
         args.out, args.env = args.resume, "resumed run"
     elif not (args.env and args.out):
         raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
     else:
-        summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=args.frames, seed=args.seed,
+        summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed,
                      eval_every=args.eval_every, eval_episodes=args.eval_episodes, device=args.device,
                      progress=not args.no_progress, checkpoint_every=args.checkpoint_every, **_rl_backbone(args, "rl"))
     if summary.get("interrupted"):
@@ -173,7 +175,7 @@ def _train(args: argparse.Namespace) -> int:
     from otil.train.imitate import imitate, resume_imitate
 
     if args.resume:
-        summary = resume_imitate(args.resume, progress=not args.no_progress)
+        summary = resume_imitate(args.resume, frames=args.frames, progress=not args.no_progress)
         args.out = args.resume
     else:
         missing = [f"--{k}" for k in ("env", "demos", "out") if not getattr(args, k)]
@@ -185,7 +187,8 @@ def _train(args: argparse.Namespace) -> int:
         reward = {name: getattr(args, flag.replace("-", "_")) for flag, (name, _, _) in REWARD_FLAGS.items()
                   if getattr(args, flag.replace("-", "_")) is not None}
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
-                          frames=args.frames, seed=args.seed, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                          frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed, eval_every=args.eval_every,
+                          eval_episodes=args.eval_episodes,
                           device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
                           reward_overrides=reward)
@@ -369,7 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
     rl.add_argument("--obs", choices=["states", "pixels"], default=None,
                     help="observations: states (SAC) or pixels (DrQ-v2; Atari always pixels, DQN)")
-    rl.add_argument("--frames", type=int, default=100_000, help="environment frames (steps x action repeat); default 100000")
+    rl.add_argument("--frames", type=int, default=None,
+                    help="environment frames (steps x action repeat); default 100000. With --resume: a larger "
+                         "budget to train further, from the last checkpoint, finished run or not")
     rl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     rl.add_argument("--out", help="run directory")
     rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
@@ -417,7 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--demos", help="demonstration set (.npz from 'otil demos')")
     tr.add_argument("--method", default="otil", help="otil (default), pwil, sil, gwil, gdtw or dac")
     tr.add_argument("--obs", choices=["states", "pixels"], default=None, help="observations (default: states; Atari: pixels)")
-    tr.add_argument("--frames", type=int, default=100_000, help="environment frames (default 100000)")
+    tr.add_argument("--frames", type=int, default=None,
+                    help="environment frames (default 100000). With --resume: a larger budget to train further, "
+                         "from the last checkpoint, finished run or not")
     tr.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     tr.add_argument("--out", help="run directory")
     tr.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 
 from otil.data import ReplayBuffer
 
@@ -90,3 +91,56 @@ def test_pixel_replay_checkpoints_only_its_used_part_and_resumes_exactly(episode
     rb.add_episode(**ep)
     back.add_episode(**ep)  # the resumed ring goes on writing where the first one would
     assert np.array_equal(rb.frames, back.frames) and rb.fpos == back.fpos
+
+
+def test_a_checkpointed_buffer_grows_into_a_larger_one_as_if_built_with_it():
+    """``--resume --frames`` rebuilds the replay larger; the saved ring goes on in order."""
+    big, full = (ReplayBuffer(capacity=c, obs_shape=(2,), action_shape=(1,), nstep=2, gamma=0.9) for c in (12, 6))
+    for e in range(2):  # two episodes of 3 fill the small ring exactly: its next write is at 0
+        for rb in (big, full):
+            rb.add_episode(**episode(3, start=100 * e), terminated=False)
+    assert full.pos == 0 and len(full) == 6
+    grown = ReplayBuffer(capacity=12, obs_shape=(2,), action_shape=(1,), nstep=2, gamma=0.9)
+    grown.load_state_dict(full.state_dict())
+    for rb in (big, grown):
+        rb.add_episode(**episode(3, start=200), terminated=True)
+    assert len(grown) == len(big) == 9 and grown.pos == big.pos == 9
+    a, b = big.sample(64, np.random.default_rng(3)), grown.sample(64, np.random.default_rng(3))
+    for f in ("obs", "action", "reward", "discount", "next_obs"):
+        assert torch.equal(getattr(a, f), getattr(b, f))
+
+
+def test_a_wrapped_or_too_large_checkpoint_is_refused_with_the_reason():
+    rb = ReplayBuffer(capacity=7, obs_shape=(2,), action_shape=(1,))
+    for e in range(3):
+        rb.add_episode(**episode(3, start=100 * e), terminated=True)  # 9 transitions in 7: wrapped, next write at 2
+    with pytest.raises(ValueError, match="has wrapped and cannot grow to 20"):
+        ReplayBuffer(capacity=20, obs_shape=(2,), action_shape=(1,)).load_state_dict(rb.state_dict())
+    with pytest.raises(ValueError, match="holds 7 transitions, more than this run's capacity 5"):
+        ReplayBuffer(capacity=5, obs_shape=(2,), action_shape=(1,)).load_state_dict(rb.state_dict())
+
+
+def test_pixel_replay_grows_on_resume_as_if_built_larger():
+    from otil.data import PixelReplayBuffer
+
+    rng = np.random.default_rng(0)
+    make = lambda c: PixelReplayBuffer(capacity=c, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)  # noqa: E731
+    small, big = make(14), make(40)
+    for _ in range(2):  # 14 transitions fill the small ring exactly
+        ep = _pixel_episode(rng, 7)
+        small.add_episode(**ep)
+        big.add_episode(**ep)
+    assert small.pos == 0
+    grown = make(40)
+    grown.load_state_dict(small.state_dict())
+    ep = _pixel_episode(rng, 7)
+    for rb in (big, grown):
+        rb.add_episode(**ep)
+    assert (grown.pos, grown.fpos, len(grown)) == (big.pos, big.fpos, len(big)) == (21, 24, 21)
+    a, b = big.sample(64, np.random.default_rng(1)), grown.sample(64, np.random.default_rng(1))
+    for f in ("obs", "action", "reward", "discount", "next_obs"):
+        assert torch.equal(getattr(a, f), getattr(b, f))
+    for _ in range(3):  # 5 episodes of 7 in 14: wrapped
+        small.add_episode(**_pixel_episode(rng, 7))
+    with pytest.raises(ValueError, match="has wrapped"):
+        make(40).load_state_dict(small.state_dict())

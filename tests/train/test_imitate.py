@@ -81,6 +81,19 @@ def test_train_resumes_after_a_stop_with_the_same_results(tmp_path, monkeypatch)
     assert [r["imitation_return"] for r in got] == [r["imitation_return"] for r in ref]
 
 
+def test_train_resume_with_more_frames_goes_on_as_one_longer_run(tmp_path, capsys):
+    """``otil train --resume RUN --frames N`` on a finished OTIL run: same rewards and returns as an N-frame run."""
+    kw = {**FAST, "method": "otil", "checkpoint_every": 1000}
+    imitate(out=str(tmp_path / "ref"), **{**kw, "frames": 3000})
+    imitate(out=str(tmp_path / "run"), **kw)
+    assert main(["train", "--resume", str(tmp_path / "run"), "--frames", "3000", "--no-progress"]) == 0
+    assert "(3000 frames" in capsys.readouterr().out
+    ref, got = (list(csv.DictReader(open(tmp_path / d / "train.csv"))) for d in ("ref", "run"))
+    assert [(r["frame"], r["imitation_return"], r["true_return"]) for r in got] == \
+        [(r["frame"], r["imitation_return"], r["true_return"]) for r in ref]
+    assert json.load(open(tmp_path / "run" / "config.json"))["loop"]["frames"] == 3000
+
+
 def test_eval_scores_a_saved_agent_and_writes_a_video(tmp_path):
     imitate(out=str(tmp_path / "run"), method="otil", **{**FAST, "frames": 1000, "eval_every": 1000})
     video = str(tmp_path / "ep.mp4")

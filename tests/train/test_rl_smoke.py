@@ -80,3 +80,25 @@ def test_rl_cli_backbone_and_action_repeat_flags(tmp_path, capsys):
     assert [int(r["length"]) for r in rows] == [250]  # 1000 frames / repeat 4
     with pytest.raises(SystemExit, match="KEY=VALUE"):
         main(["rl", "--env", "dmc:cartpole_swingup", "--agent", "update_every", "--out", str(tmp_path / "x")])
+
+
+def test_a_finished_run_trains_further_with_a_larger_budget_as_if_planned(tmp_path):
+    """``otil rl --resume RUN --frames N``: the run goes on from its final checkpoint; same curve as one N-frame run."""
+    from otil.train.run import resume_rl
+
+    kw = dict(env_id="dmc:cartpole_swingup", hidden_dim=32, seed_frames=1000, eval_every=1000, eval_episodes=1,
+              checkpoint_every=1000, progress=False, seed=1)
+    ref = rl(out=str(tmp_path / "ref"), frames=3000, **kw)
+    rl(out=str(tmp_path / "run"), frames=2000, **kw)
+    with pytest.raises(ValueError, match="--frames 1000 is below the 2000 frames"):
+        resume_rl(str(tmp_path / "run"), frames=1000, progress=False)
+    assert json.load(open(tmp_path / "run" / "config.json"))["args"]["frames"] == 2000  # a refused budget is not recorded
+    assert resume_rl(str(tmp_path / "run"), progress=False)["frames"] == 2000  # same budget: finished, nothing to do
+    got = resume_rl(str(tmp_path / "run"), frames=3000, progress=False)
+    assert got["frames"] == 3000 and not got["interrupted"]
+    for name, cols in (("eval.csv", ("frame", "eval_return")), ("train.csv", ("frame", "true_return"))):
+        a, b = (list(csv.DictReader(open(tmp_path / d / name))) for d in ("ref", "run"))
+        assert [[r[c] for c in cols] for r in b] == [[r[c] for c in cols] for r in a]  # one row per frame, no repeats
+    cfg = json.load(open(tmp_path / "run" / "config.json"))
+    assert cfg["args"]["frames"] == cfg["loop"]["frames"] == 3000 and cfg["extended_from"] == [2000]
+    assert got["final_eval_return"] == ref["final_eval_return"]

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from otil.data.replay import Batch, nstep_targets
+from otil.data.replay import Batch, check_growth, nstep_targets
 
 
 class PixelReplayBuffer:
@@ -98,8 +98,13 @@ class PixelReplayBuffer:
                 "size": n, "pos": self.pos, "fpos": self.fpos, "frames_written": self.frames_written}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a checkpointed buffer, into one of the same or a larger capacity (see ``ReplayBuffer``)."""
+        n, pos, fpos, used = int(state["size"]), int(state["pos"]), int(state["fpos"]), len(state["frames"])
+        check_growth(n, pos, self.capacity, "transitions")
+        check_growth(used, fpos, self.frame_cap, "frames")
         for k in ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset"):
             v = np.asarray(state[k])
             getattr(self, k)[: len(v)] = v
-        self.size, self.pos, self.fpos = int(state["size"]), int(state["pos"]), int(state["fpos"])
-        self.frames_written = int(state.get("frames_written", len(state["frames"])))
+        self.size, self.pos = n, pos if n == self.capacity else n
+        self.fpos = fpos if used == self.frame_cap else used
+        self.frames_written = int(state.get("frames_written", used))

@@ -22,6 +22,16 @@ import numpy as np
 import torch
 
 
+def check_growth(n: int, pos: int, capacity: int, what: str) -> None:
+    """Raise unless a saved ring of ``n`` entries, next write at ``pos``, fits in order into ``capacity``."""
+    if n > capacity:
+        raise ValueError(f"the checkpoint's replay holds {n} {what}, more than this run's capacity {capacity}; "
+                         "a run's frame budget can grow on --resume, not shrink")
+    if n < capacity and 0 < pos < n:
+        raise ValueError(f"the checkpoint's replay ring ({n} {what}) has wrapped and cannot grow to {capacity}; "
+                         "resume with the run's own --frames")
+
+
 @dataclass(frozen=True)
 class Batch:
     obs: torch.Tensor
@@ -102,7 +112,14 @@ class ReplayBuffer:
         return {**arrays, "pos": self.pos, "size": n}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        n = int(state["size"])
+        """Restore a checkpointed buffer, into one of the same or a larger capacity.
+
+        A larger one is a run extended with ``--resume --frames``; its saved
+        ring must not have wrapped (state runs keep every transition, so it
+        never has), and writing goes on after the newest transition.
+        """
+        n, pos = int(state["size"]), int(state["pos"])
+        check_growth(n, pos, self.capacity, "transitions")
         for k in ("obs", "next_obs", "action", "reward", "terminated", "steps_left"):
             getattr(self, k)[:n] = state[k]
-        self.size, self.pos = n, int(state["pos"])
+        self.size, self.pos = n, pos if n == self.capacity else n

@@ -32,7 +32,7 @@ from otil.rewards import OVERRIDES, PRESETS, make_rewarder
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train.loop import LoopConfig, train
-from otil.train.run import build, run_args
+from otil.train.run import build, record_budget, resume_args
 
 METHODS = (*PRESETS, "dac")
 
@@ -197,7 +197,8 @@ def imitate(
                        "setting": setting, "agent": name, "agent_config": asdict(agent_config), "rewarder": rconf,
                        "loop": asdict(loop), "demos": identity}, f, indent=2)
     summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
-                    reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume)
+                    reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume,
+                    on_resume=lambda: record_budget(out, frames))
     summary["expert_return"] = expert_return
     if summary.get("final_eval_return") is not None:
         summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None
@@ -208,6 +209,9 @@ def imitate(
     return summary
 
 
-def resume_imitate(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
-    """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with."""
-    return imitate(out=run_dir, progress=progress, resume=True, **run_args(run_dir, "train"))
+def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
+    """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with.
+
+    ``frames``: a new, larger budget; the run goes on from its last checkpoint, finished or not.
+    """
+    return imitate(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "train", frames))

@@ -63,6 +63,11 @@ class LoopConfig:
     video: bool = False
     """write the first episode of each evaluation to <out>/videos/eval_<frame>.mp4"""
 
+    def __post_init__(self) -> None:
+        for name in ("frames", "eval_every", "eval_episodes", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+
 
 class CSVLog:
     """Append-only CSV with a fixed header."""
@@ -131,13 +136,17 @@ def train(
     reward_fn: RewardFn | None = None,
     progress: bool = True,
     resume: bool = False,
+    on_resume: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Run Algorithm 1; returns a summary (final evaluation return, frames, wall time).
 
     Checkpoints (``checkpoint.pt``, atomic) are written at the first episode end
     after every ``config.checkpoint_every`` frames, and at the next episode end
     after SIGINT or SIGTERM, which then stops the run (``summary["interrupted"]``).
-    ``resume=True`` continues from ``<out>/checkpoint.pt``.
+    ``resume=True`` continues from ``<out>/checkpoint.pt``, up to ``config.frames``,
+    which may be larger than the budget the run was started with (a finished
+    run then goes on from its final checkpoint). ``on_resume`` is called once
+    the checkpoint has been found to fit that budget, before training goes on.
     """
     os.makedirs(out, exist_ok=True)
     repeat = int(getattr(env, "action_repeat", 1))
@@ -149,6 +158,18 @@ def train(
         if not os.path.exists(ckpt_path):
             raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
         state = ckpt.load(ckpt_path)
+        counters = state["counters"]
+        reached = counters["step"] * repeat
+        if config.frames // repeat < counters["step"]:
+            raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has reached; "
+                             "a run's budget can grow on --resume, not shrink")
+        if counters.get("done"):
+            if config.frames // repeat == counters["step"]:
+                with open(os.path.join(out, "summary.json")) as f:
+                    return json.load(f)  # finished already: nothing to continue
+            counters["done"] = False  # a finished run extended to a larger budget
+            while counters["next_eval"] <= reached:  # its final evaluation stands for the one due at this frame
+                counters["next_eval"] += config.eval_every
         agent.load_state_dict(state["agent"])
         replay.load_state_dict(state["replay"])
         if reward_fn is not None and hasattr(reward_fn, "load_state_dict") and state.get("rewarder") is not None:
@@ -156,10 +177,8 @@ def train(
         ckpt.set_global_rng_state(state["rng"])
         ckpt.set_env_rng_state(env, state["env_rng"])
         ckpt.set_env_rng_state(eval_env, state["eval_env_rng"])
-        counters = state["counters"]
-        if counters.get("done"):
-            with open(os.path.join(out, "summary.json")) as f:
-                return json.load(f)  # finished already: nothing to continue
+        if on_resume is not None:
+            on_resume()
         ckpt.truncate_csv(eval_path, counters["eval_rows"])
         ckpt.truncate_csv(train_path, counters["train_rows"])
         obs, _ = env.reset()
@@ -270,7 +289,8 @@ def train(
                 save()  # at an episode boundary, before the next reset draws from the env's RNG
                 if stop["signal"] is not None:
                     break
-            obs, _ = env.reset()
+            if step < total_steps:  # none after the last episode: a budget raised on resume resets from the saved state
+                obs, _ = env.reset()
         interrupted = stop["signal"] is not None
         final = None
         if not interrupted:

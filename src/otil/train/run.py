@@ -104,7 +104,7 @@ def rl(
             json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
                        "agent": name, "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
     summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out, progress=progress,
-                    resume=resume)
+                    resume=resume, on_resume=lambda: record_budget(out, frames))
     if not summary.get("interrupted"):
         torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
     return summary
@@ -122,9 +122,31 @@ def run_args(run_dir: str, command: str) -> dict[str, Any]:
     return cfg["args"]
 
 
-def resume_rl(run_dir: str, *, progress: bool = True) -> dict[str, Any]:
-    """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with."""
-    return rl(out=run_dir, progress=progress, resume=True, **run_args(run_dir, "rl"))
+def resume_args(run_dir: str, command: str, frames: int | None = None) -> dict[str, Any]:
+    """:func:`run_args`, with the frame budget replaced by ``frames`` when given."""
+    args = run_args(run_dir, command)
+    return args if frames is None else {**args, "frames": frames}
+
+
+def record_budget(run_dir: str, frames: int) -> None:
+    """Write a resumed run's (possibly raised) frame budget into its config.json; earlier budgets go to ``extended_from``."""
+    path = os.path.join(run_dir, "config.json")
+    with open(path) as f:
+        cfg = json.load(f)
+    if cfg["args"]["frames"] != frames:
+        cfg.setdefault("extended_from", []).append(cfg["args"]["frames"])
+        cfg["args"]["frames"] = cfg["loop"]["frames"] = frames
+        with open(path, "w") as f:
+            json.dump(cfg, f, indent=2)
+
+
+def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
+    """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with.
+
+    ``frames``: a new, larger budget (e.g. to train an expert further); the run
+    goes on from its last checkpoint, finished or not.
+    """
+    return rl(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "rl", frames))
 
 
 def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:
