@@ -116,7 +116,7 @@ def test_a_wrapped_or_too_large_checkpoint_is_refused_with_the_reason():
         rb.add_episode(**episode(3, start=100 * e), terminated=True)  # 9 transitions in 7: wrapped, next write at 2
     with pytest.raises(ValueError, match="has wrapped and cannot grow to 20"):
         ReplayBuffer(capacity=20, obs_shape=(2,), action_shape=(1,)).load_state_dict(rb.state_dict())
-    with pytest.raises(ValueError, match="holds 7 transitions, more than this run's capacity 5"):
+    with pytest.raises(ValueError, match="holds 7 transitions, more than this buffer's capacity 5"):
         ReplayBuffer(capacity=5, obs_shape=(2,), action_shape=(1,)).load_state_dict(rb.state_dict())
 
 

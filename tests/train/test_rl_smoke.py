@@ -90,7 +90,7 @@ def test_a_finished_run_trains_further_with_a_larger_budget_as_if_planned(tmp_pa
               checkpoint_every=1000, progress=False, seed=1)
     ref = rl(out=str(tmp_path / "ref"), frames=3000, **kw)
     rl(out=str(tmp_path / "run"), frames=2000, **kw)
-    with pytest.raises(ValueError, match="--frames 1000 is below the 2000 frames"):
+    with pytest.raises(ValueError, match="--frames 1000 is below the 2000 frames .* already run; give --frames 2000 or more"):
         resume_rl(str(tmp_path / "run"), frames=1000, progress=False)
     assert json.load(open(tmp_path / "run" / "config.json"))["args"]["frames"] == 2000  # a refused budget is not recorded
     assert resume_rl(str(tmp_path / "run"), progress=False)["frames"] == 2000  # same budget: finished, nothing to do

@@ -25,8 +25,8 @@ import torch
 def check_growth(n: int, pos: int, capacity: int, what: str) -> None:
     """Raise unless a saved ring of ``n`` entries, next write at ``pos``, fits in order into ``capacity``."""
     if n > capacity:
-        raise ValueError(f"the checkpoint's replay holds {n} {what}, more than this run's capacity {capacity}; "
-                         "a run's frame budget can grow on --resume, not shrink")
+        raise ValueError(f"the checkpoint's replay holds {n} {what}, more than this buffer's capacity {capacity}; "
+                         "resume with a --frames budget of at least the frames already run")
     if n < capacity and 0 < pos < n:
         raise ValueError(f"the checkpoint's replay ring ({n} {what}) has wrapped and cannot grow to {capacity}; "
                          "resume with the run's own --frames")

@@ -161,8 +161,8 @@ def train(
         counters = state["counters"]
         reached = counters["step"] * repeat
         if config.frames // repeat < counters["step"]:
-            raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has reached; "
-                             "a run's budget can grow on --resume, not shrink")
+            raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has already run; "
+                             f"give --frames {reached} or more")
         if counters.get("done"):
             if config.frames // repeat == counters["step"]:
                 with open(os.path.join(out, "summary.json")) as f:
