@@ -55,7 +55,7 @@ demos: setup
 	$(BIN)/otil rl --env dmc:walker_walk --frames 500000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
 	  --seed 0 --out data/experts/walker_walk --no-progress
 	$(BIN)/otil demos --expert data/experts/walker_walk --num 10 --out data/demos/walker_walk.npz
-	$(BIN)/otil rl --env dmc:cheetah_run --frames 600000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
+	$(BIN)/otil rl --env dmc:cheetah_run --frames 900000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
 	  --seed 0 --out data/experts/cheetah_run --no-progress
 	$(BIN)/otil demos --expert data/experts/cheetah_run --num 10 --out data/demos/cheetah_run.npz
 	rm -rf data/experts/*/checkpoint.pt data/experts/*/train.csv data/experts/*/tb

@@ -11,6 +11,7 @@ from otil.train.loop import evaluate
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "data")
 DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
 WALKER_MIN = 600
+CHEETAH_MIN = 600
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -29,8 +30,16 @@ def test_shipped_walker_demos_are_states_of_their_expert():
     assert "pixels" not in d.meta["kinds"]  # states only: with frames the set would be 27 MB
 
 
-# the cartpole expert meets issue 3's goal (800); the walker expert is what 500k CPU frames gave
-@pytest.mark.parametrize(("task", "least"), [("cartpole_swingup", 800), ("walker_walk", WALKER_MIN)])
+def test_shipped_cheetah_demos_are_states_of_their_expert():
+    d = load_demos(os.path.join(ROOT, "demos", "cheetah_run.npz"), obs="states", env_id="dmc:cheetah_run")
+    assert len(d) == 10 and d.observations[0].shape == (501, 17)
+    assert d.returns.min() >= CHEETAH_MIN
+    assert "pixels" not in d.meta["kinds"]
+
+
+# the cartpole expert meets issue 3's goal (800); walker and cheetah are what 500k / 900k CPU frames gave
+@pytest.mark.parametrize(("task", "least"), [("cartpole_swingup", 800), ("walker_walk", WALKER_MIN),
+                                             ("cheetah_run", CHEETAH_MIN)])
 def test_shipped_experts_reach_their_level(task, least):
     from otil.envs import make
     from otil.train.run import load_agent, run_env_kwargs
