@@ -212,6 +212,6 @@ def imitate(
 def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
     """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with.
 
-    ``frames``: a new, larger budget; the run goes on from its last checkpoint, finished or not.
+    ``frames``: a new budget, at least the frames already run; the run goes on from its last checkpoint, finished or not.
     """
     return imitate(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "train", frames))

@@ -129,7 +129,7 @@ def resume_args(run_dir: str, command: str, frames: int | None = None) -> dict[s
 
 
 def record_budget(run_dir: str, frames: int) -> None:
-    """Write a resumed run's (possibly raised) frame budget into its config.json; earlier budgets go to ``extended_from``."""
+    """Write a resumed run's (possibly changed) frame budget into its config.json; earlier budgets go to ``extended_from``."""
     path = os.path.join(run_dir, "config.json")
     with open(path) as f:
         cfg = json.load(f)
@@ -143,8 +143,8 @@ def record_budget(run_dir: str, frames: int) -> None:
 def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
     """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with.
 
-    ``frames``: a new, larger budget (e.g. to train an expert further); the run
-    goes on from its last checkpoint, finished or not.
+    ``frames``: a new budget (e.g. to train an expert further), at least the
+    frames already run; the run goes on from its last checkpoint, finished or not.
     """
     return rl(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "rl", frames))
 
