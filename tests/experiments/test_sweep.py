@@ -154,6 +154,30 @@ def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path, capsys):
     assert sw.load_manifest(out)["cells"][ids[0]]["attempts"] == 2
 
 
+def test_one_process_at_a_time_holds_a_sweep_and_a_killed_holder_leaves_no_lock(tmp_path, capsys):
+    out = str(tmp_path / "s")
+    sw.plan(out, [({"env_id": ENV, "frames": 1000}, "", "grid")], defaults=TINY)
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from otil.experiments.sweep import locked\n"
+                               f"with locked({out!r}):\n    print('held', flush=True); time.sleep(600)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        # a second driver could otherwise save a manifest that drops the other's cells: it is refused instead
+        for attempt in (lambda: sw.run(out, progress=False),
+                        lambda: sw.plan(out, [({"env_id": ENV, "frames": 2000}, "", "grid")], defaults=TINY),
+                        lambda: sw.sweep(out, grid=[f"env={ENV}"], frames=1000, defaults=TINY, progress=False)):
+            with pytest.raises(sw.SweepError, match=rf"in use by another otil sweep \(pid {holder.pid} on "):
+                attempt()
+        assert len(sw.load_manifest(out)["cells"]) == 1  # the refused plan wrote nothing
+        assert main(["sweep", "--resume", out, "--no-progress"]) == 2
+        assert f"otil sweep --resume {out}" in capsys.readouterr().err
+    finally:
+        holder.kill()  # SIGKILL: no cleanup runs, yet the flock goes with the process
+        holder.wait()
+    with sw.locked(out), sw.locked(out):  # free again, and re-entrant within one process
+        assert sw.load_manifest(out)["cells"]
+
+
 def _sweep_process(out, *extra):
     cmd = [sys.executable, "-m", "otil.cli", "sweep", "--out", out, "--grid", f"env={ENV}", "seed=0-2",
            "--frames", "3000", "--eval-every", "1000", "--eval-episodes", "1", "--checkpoint-every", "1000",

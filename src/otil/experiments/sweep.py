@@ -22,6 +22,12 @@ task watches), checkpoints at its next episode end and exits; the sweep
 records them as interrupted and returns. A second Ctrl-C kills them (each
 keeps its last periodic checkpoint).
 
+One process at a time plans or runs a sweep directory: it holds an exclusive
+lock on ``SWEEP_DIR/sweep.lock`` while it does, and a second ``otil sweep`` on
+the same directory is refused with the holder's pid, rather than both keeping
+a manifest in memory and the last to save dropping the other's cells. The lock
+is an ``flock``, so it dies with its process: a killed sweep leaves none.
+
 Engines: ``local`` (default) is a pool of ``workers`` processes on this
 machine, ``threads`` torch threads each; ``ray`` submits each cell as a Ray
 task with ``cpus_per_run`` CPUs and ``gpus_per_run`` GPUs (fractions let runs
@@ -32,16 +38,23 @@ filesystem every node sees, and every node needs otil installed.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
 import os
+import platform
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; sweeps there go unlocked
+    fcntl = None  # type: ignore[assignment]
 
 from otil import __version__
 from otil.envs import OBS_KINDS, PREFIXES
@@ -49,6 +62,7 @@ from otil.rewards import OVERRIDES, PRESETS, preset_defaults, resolve_config
 from otil.rewards.errors import RewarderInputError
 
 MANIFEST = "manifest.json"
+LOCK = "sweep.lock"
 CELLS = "cells"
 STOP = "STOP"
 ENGINES = ("local", "ray")
@@ -269,6 +283,47 @@ def load_manifest(out: str) -> dict[str, Any]:
     return m
 
 
+_held: dict[str, int] = {}  # lock path -> how many nested ``locked`` blocks of this process hold it
+
+
+@contextlib.contextmanager
+def locked(out: str) -> Iterator[None]:
+    """Hold the sweep at ``out`` for this process (re-entrant); another process that holds it: ``SweepError``.
+
+    ``flock`` on ``out/sweep.lock``, released when the block ends or the process dies; the file
+    names the holder (pid, host, start time) for the refusal's message. On Linux an NFS mount
+    carries ``flock`` as a byte-range lock, so drivers on two cluster nodes exclude each other too.
+    """
+    path = os.path.join(os.path.abspath(out), LOCK)
+    if fcntl is None or path in _held:
+        _held[path] = _held.get(path, 0) + 1
+        try:
+            yield
+        finally:
+            _held[path] -= 1
+            if not _held[path]:
+                del _held[path]
+        return
+    os.makedirs(out, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+            raise SweepError(f"{out} is in use by another otil sweep ({holder}); wait for it to finish, or stop "
+                             f"it (Ctrl-C, or kill -INT PID) and continue with: otil sweep --resume {out}") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"pid {os.getpid()} on {platform.node()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode())
+        _held[path] = 1
+        try:
+            yield
+        finally:
+            del _held[path]
+    finally:
+        os.close(fd)  # closing the descriptor releases the flock
+
+
 def save_manifest(out: str, manifest: dict[str, Any]) -> None:
     """Atomic: a reader (``otil report`` while the sweep runs) never sees a torn file."""
     manifest["updated"] = time.time()
@@ -287,21 +342,22 @@ def plan(out: str, cells: list[tuple[dict[str, Any], str, str]], *, groups: dict
     Cells already there keep their state; every cell is checked before any is written (``save=False``:
     nothing is).
     """
-    manifest = load_manifest(out)
     planned = []
     for params, label, group in cells:
         p = normalize(params, defaults=defaults or {}, demos=demos)
         planned.append((cell_id(p), p, label, group))
-    for cid, p, label, group in planned:
-        cell = manifest["cells"].setdefault(cid, {"dir": os.path.join(CELLS, cid), "state": "pending", "attempts": 0})
-        cell["params"] = p
-        g = manifest["groups"].setdefault(group, {"members": []})
-        g.update((groups or {}).get(group, {}))
-        if [cid, label] not in g["members"]:
-            g["members"].append([cid, label])
-    if save:
-        os.makedirs(out, exist_ok=True)
-        save_manifest(out, manifest)
+    with locked(out) if save else contextlib.nullcontext():
+        manifest = load_manifest(out)
+        for cid, p, label, group in planned:
+            cell = manifest["cells"].setdefault(cid, {"dir": os.path.join(CELLS, cid), "state": "pending",
+                                                      "attempts": 0})
+            cell["params"] = p
+            g = manifest["groups"].setdefault(group, {"members": []})
+            g.update((groups or {}).get(group, {}))
+            if [cid, label] not in g["members"]:
+                g["members"].append([cid, label])
+        if save:
+            save_manifest(out, manifest)
     return manifest, list(dict.fromkeys(cid for cid, _, _, _ in planned))
 
 
@@ -497,14 +553,22 @@ def run(
 ) -> dict[str, Any]:
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
 
-    Returns the counts per state, the cells' ids by state and the sweep's wall time.
+    Returns the counts per state, the cells' ids by state and the sweep's wall time. Holds the
+    sweep's lock throughout: a second process running or planning the same sweep is refused.
     """
     if engine not in ENGINES:
         raise SweepError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
     out = os.path.abspath(out)  # Ray workers do not run in this directory
-    manifest = load_manifest(out)
-    if not manifest["cells"]:
+    if not load_manifest(out)["cells"]:
         raise SweepError(f"{out} has no cells; give --grid or --suite")
+    with locked(out):
+        return _run(out, engine=engine, workers=workers, threads=threads, address=address, cpus_per_run=cpus_per_run,
+                    gpus_per_run=gpus_per_run, progress=progress, only=only)
+
+
+def _run(out: str, *, engine: str, workers: int | None, threads: int | None, address: str | None,
+         cpus_per_run: float, gpus_per_run: float, progress: bool, only: list[str] | None) -> dict[str, Any]:
+    manifest = load_manifest(out)  # under the lock: what is on disk now, not what was read before it
     cpu = os.cpu_count() or 1
     workers = max(1, workers or int(cpu // max(cpus_per_run, 1)))
     threads = max(1, threads or (int(cpus_per_run) if engine == "ray" else cpu // workers))
@@ -641,10 +705,12 @@ def sweep(
         groups["grid"] = {"figure": None, "description": "otil sweep --grid " + " ".join(
             f"{k}={','.join(map(str, v))}" for k, v in g.items())}
         cells = [(p, label, "grid") for p, label in expand(g, base)]
-    manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos, save=not dry_run)
+    manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos, save=False)  # checks every cell
     if dry_run:
         return {"planned": ids, "manifest": manifest}
-    return run(out, only=ids, **engine)
+    with locked(out):  # from planning to the end of the run: no other process adds or runs cells in between
+        _manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos)
+        return run(out, only=ids, **engine)
 
 
 def resume(out: str, **engine: Any) -> dict[str, Any]:
@@ -654,5 +720,5 @@ def resume(out: str, **engine: Any) -> dict[str, Any]:
     return run(out, **engine)
 
 
-__all__ = ["ENGINES", "STATES", "SweepError", "cell_id", "cell_status", "expand", "load_manifest",
+__all__ = ["ENGINES", "STATES", "SweepError", "cell_id", "cell_status", "expand", "load_manifest", "locked",
            "parse_grid", "parse_value", "plan", "resolve_demos", "resume", "run", "sweep"]
