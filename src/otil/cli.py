@@ -255,7 +255,7 @@ def _report(args: argparse.Namespace) -> int:
         if not os.path.exists(os.path.join(args.sweep, MANIFEST)):
             raise FileNotFoundError(f"{args.sweep} is not a sweep directory (no {MANIFEST}); for run directories "
                                     "use otil report --runs DIR ...")
-        res = report_sweep(args.sweep, args.out)
+        res = report_sweep(args.sweep, args.out, partial=args.partial)
         print(res["markdown"])
         print(f"wrote {len(res['files'])} files under {res['out']}")
         return 0
@@ -497,8 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--runs", nargs="+", help="run directories, or directories holding runs (instead of SWEEP_DIR)")
     rp.add_argument("--out", default=None, help="output directory (default SWEEP_DIR/report, or ./report for --runs)")
     rp.add_argument("--partial", action="store_true",
-                    help="with --runs: also draw runs that have not finished (in progress or interrupted), whose "
-                    "last evaluation stands in for a final return; by default they are left out and listed")
+                    help="also draw runs (or sweep cells) that have not finished, in progress or interrupted, whose "
+                    "last evaluation stands in for a final return; by default they are left out and listed with "
+                    "their progress")
     rp.set_defaults(func=_report)
     sw = sub.add_parser(
         "sweep", help="a grid of 'otil train' runs, or a paper suite, on this machine or a Ray cluster",

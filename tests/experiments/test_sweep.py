@@ -219,6 +219,15 @@ def test_stop_mid_sweep_then_resume_skips_finished_and_resumes_interrupted(tmp_p
     stopped_at = json.load(open(os.path.join(out, interrupted["dir"], "summary.json")))["frames"]
     assert 0 < stopped_at < 3000
 
+    # the report of a stopped sweep lists the unfinished cells with their progress; --partial draws them
+    seed_of = {c["state"]: c["params"]["seed"] for c in m["cells"].values()}
+    rep = report_sweep(out, str(tmp_path / "rep"))["markdown"]
+    assert "2 of 3 cells have not finished, left out" in rep
+    assert f"| {seed_of['interrupted']} | interrupted | {stopped_at} / 3000 | " in rep
+    assert f"| {seed_of['pending']} | pending | 0 / 3000 | - |" in rep
+    rows = report_sweep(out, str(tmp_path / "rep"), partial=True)["groups"]["grid"]["rows"]
+    assert [(r["seeds"], r.get("unfinished")) for r in rows] == [(2, 1)]  # the pending cell has no evaluation
+
     res = sw.resume(out, progress=False, workers=2)
     assert res["counts"]["done"] == 3
     m = sw.load_manifest(out)

@@ -334,43 +334,70 @@ def markdown_aggregate(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def sweep_runs(sweep_dir: str) -> dict[str, dict[str, Any]]:
-    """Each group of a sweep: its figure, description, the finished runs (labelled as in its figure), and
-    how many of its cells have not finished."""
-    from otil.experiments.sweep import load_manifest
+def sweep_runs(sweep_dir: str, *, partial: bool = False) -> dict[str, dict[str, Any]]:
+    """Each group of a sweep: its figure, description, its runs (labelled as in its figure), how many of
+    its cells have not finished, and for each of those its progress.
+
+    A cell counts as finished when its run directory says so (summary.json, not interrupted), whatever
+    the manifest last recorded. ``partial``: unfinished cells with an evaluation are among the runs too.
+    """
+    from otil.experiments.sweep import _progress_frames, cell_status, load_manifest
 
     manifest = load_manifest(sweep_dir)
     out: dict[str, dict[str, Any]] = {}
     for name, g in manifest["groups"].items():
-        runs, unfinished = [], 0
+        runs, progress = [], []
         for cid, label in g["members"]:
             cell = manifest["cells"][cid]
-            run = _load(os.path.join(sweep_dir, cell["dir"])) if cell["state"] == "done" else None
-            if run is None:
-                unfinished += 1
-                continue
-            runs.append(dataclasses.replace(run, method=label))
+            path = os.path.join(sweep_dir, cell["dir"])
+            has_evals = all(os.path.exists(os.path.join(path, f)) for f in ("config.json", "eval.csv"))
+            run = _load(path) if has_evals else None
+            if run is not None:
+                run = dataclasses.replace(run, method=label)
+            done = cell_status(path) == "done" and run is not None
+            if not done:
+                progress.append({"cell": cid, "label": label, "seed": cell["params"]["seed"],
+                                 "state": cell["state"], "frames": _progress_frames(path),
+                                 "budget": cell["params"]["frames"],
+                                 "last_eval": None if run is None else (int(run.frames[-1]), run.final)})
+            if run is not None and (done or partial):
+                runs.append(run)
         out[name] = {"figure": g.get("figure"), "description": g.get("description", ""), "runs": runs,
-                     "unfinished": unfinished, "cells": len(g["members"])}
+                     "unfinished": len(progress), "progress": progress, "cells": len(g["members"])}
     return out
 
 
-def report_sweep(sweep_dir: str, out: str | None = None) -> dict[str, Any]:
+def markdown_progress(progress: list[dict[str, Any]]) -> str:
+    """The unfinished cells of a group: state, frames done of the budget, last evaluation."""
+    lines = ["| cell | seed | state | frames | last evaluation |", "|---|---:|---|---:|---|"]
+    for p in progress:
+        last = "-" if p["last_eval"] is None else f"{p['last_eval'][1]:.1f} at {p['last_eval'][0]}"
+        lines.append(f"| {p['label'] or p['cell']} | {p['seed']} | {p['state']} | {p['frames']} / {p['budget']} | "
+                     f"{last} |")
+    return "\n".join(lines)
+
+
+def report_sweep(sweep_dir: str, out: str | None = None, *, partial: bool = False) -> dict[str, Any]:
     """Each group's figure of a sweep: ``<out>/<group>/{curves,normalized,iqm}.png`` and one ``summary.md``.
 
     ``out`` defaults to ``SWEEP_DIR/report``. Cells that have not finished are
-    left out (and counted), so a report can be drawn while the sweep runs.
+    listed with their progress and left out of the figures and tables, or with
+    ``partial`` drawn as they are (their last evaluation standing in for a
+    final return), so a report can be drawn while the sweep runs.
     """
     out = out or os.path.join(sweep_dir, "report")
     os.makedirs(out, exist_ok=True)
-    groups = sweep_runs(sweep_dir)
+    groups = sweep_runs(sweep_dir, partial=partial)
     doc = [f"# otil sweep report\n\nSweep: {os.path.abspath(sweep_dir)}\n"]
     files, result = [], {}
     for name, g in groups.items():
         head = f"## {name}" + (f" ({g['figure']})" if g["figure"] else "")
         doc.append(f"{head}\n\n{g['description']}\n")
         if g["unfinished"]:
-            doc.append(f"{g['unfinished']} of {g['cells']} cells have not finished and are left out.\n")
+            how = ("drawn as they are: their last evaluation stands in for a final return" if partial
+                   else "left out (--partial draws them as they are)")
+            doc.append(f"{g['unfinished']} of {g['cells']} cells have not finished, {how}:\n\n"
+                       + markdown_progress(g["progress"]) + "\n")
         if not g["runs"]:
             doc.append("No finished runs yet.\n")
             continue
