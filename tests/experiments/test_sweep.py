@@ -170,7 +170,8 @@ def test_one_process_at_a_time_holds_a_sweep_and_a_killed_holder_leaves_no_lock(
                 attempt()
         assert len(sw.load_manifest(out)["cells"]) == 1  # the refused plan wrote nothing
         assert main(["sweep", "--resume", out, "--no-progress"]) == 2
-        assert f"otil sweep --resume {out}" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert f"otil report {out}" in err and f"otil sweep --resume {out}" in err
     finally:
         holder.kill()  # SIGKILL: no cleanup runs, yet the flock goes with the process
         holder.wait()

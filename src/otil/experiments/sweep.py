@@ -311,8 +311,9 @@ def locked(out: str) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
-            raise SweepError(f"{out} is in use by another otil sweep ({holder}); wait for it to finish, or stop "
-                             f"it (Ctrl-C, or kill -INT PID) and continue with: otil sweep --resume {out}") from None
+            raise SweepError(f"{out} is in use by another otil sweep ({holder}); see its progress with: otil report "
+                             f"{out}; wait for it to finish, or stop it (Ctrl-C, or kill -INT PID) and continue "
+                             f"with: otil sweep --resume {out}") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"pid {os.getpid()} on {platform.node()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode())
         _held[path] = 1
