@@ -9,7 +9,10 @@ Run:  python benchmarks/rewarder.py [--quick] [--out docs/benchmarks-rewarder.md
    iterations (float64), then -(C * P).sum(1). Both report the marginal error
    |P1 - a|_1 + |P^T 1 - b|_1 of their plans, so speed is compared at equal or
    better accuracy.
-2. Scaling: T in {250, 500, 1000, 2000} x N in {1, 10, 50} for the sinkhorn,
+2. The first Sinkhorn step (log domain): otil's floored logsumexp against
+   torch.logsumexp, which it replaced, on the headline's trajectories and on
+   the shipped demo sets (demo 0 against the others), same rewards.
+3. Scaling: T in {250, 500, 1000, 2000} x N in {1, 10, 50} for the sinkhorn,
    emd and greedy solvers through the rewarder: wall time and the peak memory
    the call adds, in units of one N x T x T float32 cost tensor. Each cell runs
    in a fresh subprocess; after one warm-up call (thread pools, BLAS buffers)
@@ -19,6 +22,7 @@ Run:  python benchmarks/rewarder.py [--quick] [--out docs/benchmarks-rewarder.md
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import platform
@@ -90,7 +94,46 @@ def headline(repeats: int) -> dict:
             "label": label, "t": t, "err": rewarder.last_info["marginal_error"], "iters": rewarder.last_info["iterations"],
             "gap": float(np.abs(np.asarray(r) - r_rot).max() / np.abs(r_rot).max()),
         })
-    return {"N": N, "T": T, "d": d, "t_rot": t_rot, "err_rot": err_rot, "rows": rows}
+    return {"N": N, "T": T, "d": d, "t_rot": t_rot, "err_rot": err_rot, "rows": rows, "agent": agent, "demos": demos}
+
+
+def _torch_log_step(alpha, beta, C, eps, la, lb):
+    """otil's first Sinkhorn step before 2026-12-15: torch.logsumexp, which takes a slow path on CPU
+    when exp's results fall in float32's denormal range (arguments about -87 to -104)."""
+    import torch
+
+    r = range(C.shape[0])
+    alpha = torch.stack([la[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1) for k in r])
+    beta = torch.stack([lb[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2) for k in r])
+    return alpha, beta
+
+
+def log_step(h: dict, repeats: int) -> list[dict]:
+    """The otil preset with its floored logsumexp against torch.logsumexp in the first (log-domain) step:
+    on the headline's trajectories, and on each shipped demo set (demo 0 scored against the others)."""
+    from otil.data import load_demos
+    from otil.rewards import make_rewarder
+
+    sk = importlib.import_module("otil.ot.sinkhorn")
+    floored = sk._log_step
+    cases = [("synthetic (the headline's)", h["agent"], h["demos"])]
+    for task in ("cartpole_swingup", "walker_walk", "cheetah_run"):
+        path = os.path.join(HERE, "..", "data", "demos", f"{task}.npz")
+        if os.path.exists(path):
+            obs = [np.asarray(o, np.float32) for o in load_demos(path, obs="states").observations]
+            cases.append((f"{task} demos: demo 0 against the other {len(obs) - 1}", obs[0], obs[1:]))
+    rows = []
+    for label, agent, demos in cases:
+        rewarder = make_rewarder("otil", demos, eps=0.01)
+        t_new, r_new = timed(lambda: rewarder(agent), repeats)
+        sk._log_step = _torch_log_step
+        try:
+            t_old, r_old = timed(lambda: rewarder(agent), repeats)
+        finally:
+            sk._log_step = floored
+        rows.append({"label": label, "t_old": t_old, "t_new": t_new, "iters": rewarder.last_info["iterations"],
+                     "gap": float(np.abs(np.asarray(r_new) - np.asarray(r_old)).max())})
+    return rows
 
 
 CELL = r"""
@@ -156,6 +199,16 @@ def main() -> None:
             f"{h['err_rot'] / max(row['err'], 1e-12):.1f}x smaller marginal error; largest reward "
             f"difference to ROT's {row['gap']:.1%} of the largest reward."
         )
+    lines += [
+        "",
+        "### The first, log-domain Sinkhorn step: otil's floored logsumexp against `torch.logsumexp`",
+        "",
+        "| trajectories | iterations | with torch.logsumexp (ms) | floored (ms) | speed-up | largest reward difference |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for row in log_step(h, 3 if args.quick else 5):
+        lines.append(f"| {row['label']} | {row['iters']} | {row['t_old'] * 1e3:.1f} | {row['t_new'] * 1e3:.1f} | "
+                     f"{row['t_old'] / row['t_new']:.2f}x | {row['gap']:.1e} |")
     lines.append("")
     print("\n".join(lines), flush=True)
     Ts = [250, 500, 1000] if args.quick else [250, 500, 1000, 2000]

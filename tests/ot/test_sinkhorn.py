@@ -101,3 +101,19 @@ def test_huge_cost_scale_is_finite():
 def test_bad_input(kwargs, match):
     with pytest.raises(OTInputError, match=match):
         sinkhorn(**kwargs)
+
+
+@pytest.mark.parametrize("dim", [-1, -2])
+def test_floored_logsumexp_matches_torch_far_below_zero(rng, dim):
+    from otil.ot.sinkhorn import _logsumexp_
+
+    # -C / eps of the cosine cost at eps = 0.01 spans [-200, 0]; -inf entries are padding
+    X = torch.tensor(rng.uniform(-200.0, 0.0, (40, 30)), dtype=torch.float32)
+    X[3, :5] = -torch.inf
+    X[:, 7] = -torch.inf  # a column of padding: -inf when reduced along dim -2
+    X[11, :] = -torch.inf  # a row of padding: -inf when reduced along dim -1
+    want = torch.logsumexp(X, dim=dim)
+    got = _logsumexp_(X.clone(), dim=dim)
+    assert torch.equal(torch.isinf(got), torch.isinf(want)) and bool(torch.isinf(want).any())
+    fin = torch.isfinite(want)
+    torch.testing.assert_close(got[fin], want[fin], rtol=1e-6, atol=1e-5)

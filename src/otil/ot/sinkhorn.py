@@ -79,11 +79,27 @@ def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float) -> Tensor:
     return X.clamp_(min=_LOG_FLOOR).exp_()
 
 
+def _logsumexp_(X: Tensor, dim: int) -> Tensor:
+    """log sum_dim exp(X), overwriting X; terms below exp(_LOG_FLOOR) times the largest count as that.
+
+    Written here because torch.logsumexp (and exp) on CPU take a slow path for arguments far below
+    zero, which -C / eps is (down to -200 for the cosine cost at eps = 0.01): measured 12-15 ms
+    against 0.6 ms for this on one 500 x 500 float32 block, one thread, with equal results (the
+    floor adds at most n * exp(-60) ~ 1e-23 of relative mass). Rows whose largest entry is -inf
+    (none in a solve: every row and column has some mass) stay -inf.
+    """
+    m = X.amax(dim=dim, keepdim=True)
+    finite = torch.isfinite(m)
+    m = torch.where(finite, m, torch.zeros_like(m))
+    out = X.sub_(m).clamp_(min=_LOG_FLOOR).exp_().sum(dim).log_().add_(m.squeeze(dim))
+    return out.masked_fill_(~finite.squeeze(dim), -math.inf)
+
+
 def _log_step(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, la: Tensor, lb: Tensor) -> tuple[Tensor, Tensor]:
     """One log-domain Sinkhorn iteration (always finite), one batch element at a time for memory."""
     r = range(C.shape[0])
-    alpha = torch.stack([la[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1) for k in r])
-    beta = torch.stack([lb[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2) for k in r])
+    alpha = torch.stack([la[k] - _logsumexp_(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1) for k in r])
+    beta = torch.stack([lb[k] - _logsumexp_(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2) for k in r])
     return alpha, beta
 
 
