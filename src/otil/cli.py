@@ -507,7 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run a grid of imitation runs, one run directory per cell under --out, with a manifest of "
         "every cell's state. Rerunning the same command (or --resume) skips finished cells, resumes "
         "interrupted ones from their checkpoints and retries failed ones. Ctrl-C stops every run at its next "
-        "episode end with a checkpoint. Suites (--suite) are the paper's figures: states (Fig. 4), pixels "
+        "episode end with a checkpoint. One sweep at a time per directory: a second one on it is refused (watch "
+        "a running sweep with: otil report SWEEP_DIR). Suites (--suite) are the paper's figures: states (Fig. 4), pixels "
         "(Fig. 5), atari (Fig. 6), cost (Fig. 7), preprocessing (Fig. 8), pixel-encoding (Fig. 9), solver "
         "(Fig. 10), top-k (Fig. 11), squashing (Fig. 12).",
         epilog="examples:\n"
