@@ -17,7 +17,8 @@ scaling algorithms for entropy regularized transport problems"): after each
 absorption K is the current plan, whose entries are at most 1, so nothing
 overflows, and entries below exp(-60) are set to exactly 0 (their mass is
 < 1e-26) so the matrix-vector products never touch denormal numbers, which
-are slow on x86. Should anything non-finite appear anyway, the block is redone
+are slow on x86 (the log-domain steps floor their terms the same way, for the
+same reason, see ``_logsumexp_``). Should anything non-finite appear anyway, the block is redone
 with log-domain (logsumexp) updates, which cannot overflow.
 
 Speed. The iteration is over-relaxed (Thibault et al. 2017, "Overrelaxed
@@ -82,11 +83,13 @@ def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float) -> Tensor:
 def _logsumexp_(X: Tensor, dim: int) -> Tensor:
     """log sum_dim exp(X), overwriting X; terms below exp(_LOG_FLOOR) times the largest count as that.
 
-    Written here because torch.logsumexp (and exp) on CPU take a slow path for arguments far below
-    zero, which -C / eps is (down to -200 for the cosine cost at eps = 0.01): measured 12-15 ms
-    against 0.6 ms for this on one 500 x 500 float32 block, one thread, with equal results (the
-    floor adds at most n * exp(-60) ~ 1e-23 of relative mass). Rows whose largest entry is -inf
-    (none in a solve: every row and column has some mass) stay -inf.
+    Written here because torch.logsumexp (and exp) on CPU take a 10-25x slower path whenever a
+    result falls in float32's denormal range (arguments from about -87 to -104), where -C / eps
+    often lands (it reaches -200 for the cosine cost at eps = 0.01). Measured, one thread: the
+    log step of one shipped walker or cheetah demo against the 9 others, 81-86 ms with
+    torch.logsumexp, 5.8 ms with this; results equal (the floor adds at most n * exp(-60) ~ 1e-23
+    of relative mass). Rows whose largest entry is -inf (none in a solve: every row and column
+    has some mass) stay -inf.
     """
     m = X.amax(dim=dim, keepdim=True)
     finite = torch.isfinite(m)
