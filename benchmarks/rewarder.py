@@ -97,25 +97,16 @@ def headline(repeats: int) -> dict:
     return {"N": N, "T": T, "d": d, "t_rot": t_rot, "err_rot": err_rot, "rows": rows, "agent": agent, "demos": demos}
 
 
-def _torch_log_step(alpha, beta, C, eps, la, lb):
-    """otil's first Sinkhorn step before 2026-12-15: torch.logsumexp, which takes a slow path on CPU
-    when exp's results fall in float32's denormal range (arguments about -87 to -104)."""
-    import torch
-
-    r = range(C.shape[0])
-    alpha = torch.stack([la[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1) for k in r])
-    beta = torch.stack([lb[k] - torch.logsumexp(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2) for k in r])
-    return alpha, beta
-
-
 def log_step(h: dict, repeats: int) -> list[dict]:
     """The otil preset with its floored logsumexp against torch.logsumexp in the first (log-domain) step:
     on the headline's trajectories, and on each shipped demo set (demo 0 scored against the others)."""
     from otil.data import load_demos
     from otil.rewards import make_rewarder
 
+    import torch
+
     sk = importlib.import_module("otil.ot.sinkhorn")
-    floored = sk._log_step
+    floored = sk._logsumexp_
     cases = [("synthetic (the headline's)", h["agent"], h["demos"])]
     for task in ("cartpole_swingup", "walker_walk", "cheetah_run"):
         path = os.path.join(HERE, "..", "data", "demos", f"{task}.npz")
@@ -126,11 +117,13 @@ def log_step(h: dict, repeats: int) -> list[dict]:
     for label, agent, demos in cases:
         rewarder = make_rewarder("otil", demos, eps=0.01)
         t_new, r_new = timed(lambda: rewarder(agent), repeats)
-        sk._log_step = _torch_log_step
+        # otil before 2026-12-15: torch.logsumexp, slow on CPU when exp's results fall in float32's
+        # denormal range (arguments about -87 to -104)
+        sk._logsumexp_ = torch.logsumexp
         try:
             t_old, r_old = timed(lambda: rewarder(agent), repeats)
         finally:
-            sk._log_step = floored
+            sk._logsumexp_ = floored
         rows.append({"label": label, "t_old": t_old, "t_new": t_new, "iters": rewarder.last_info["iterations"],
                      "gap": float(np.abs(np.asarray(r_new) - np.asarray(r_old)).max())})
     return rows

@@ -341,7 +341,7 @@ def sweep_runs(sweep_dir: str, *, partial: bool = False) -> dict[str, dict[str, 
     A cell counts as finished when its run directory says so (summary.json, not interrupted), whatever
     the manifest last recorded. ``partial``: unfinished cells with an evaluation are among the runs too.
     """
-    from otil.experiments.sweep import _progress_frames, cell_status, load_manifest
+    from otil.experiments.sweep import progress_frames, cell_status, load_manifest
 
     manifest = load_manifest(sweep_dir)
     out: dict[str, dict[str, Any]] = {}
@@ -357,7 +357,7 @@ def sweep_runs(sweep_dir: str, *, partial: bool = False) -> dict[str, dict[str, 
             done = cell_status(path) == "done" and run is not None
             if not done:
                 progress.append({"cell": cid, "label": label, "seed": cell["params"]["seed"],
-                                 "state": cell["state"], "frames": _progress_frames(path),
+                                 "state": cell["state"], "frames": progress_frames(path),
                                  "budget": cell["params"]["frames"],
                                  "last_eval": None if run is None else (int(run.frames[-1]), run.final)})
             if run is not None and (done or partial):

@@ -295,34 +295,29 @@ def locked(out: str) -> Iterator[None]:
     carries ``flock`` as a byte-range lock, so drivers on two cluster nodes exclude each other too.
     """
     path = os.path.join(os.path.abspath(out), LOCK)
-    if fcntl is None or path in _held:
-        _held[path] = _held.get(path, 0) + 1
-        try:
-            yield
-        finally:
-            _held[path] -= 1
-            if not _held[path]:
-                del _held[path]
-        return
-    os.makedirs(out, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
+    fd = None
+    if fcntl is not None and path not in _held:
+        os.makedirs(out, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+            os.close(fd)
             raise SweepError(f"{out} is in use by another otil sweep ({holder}); see its progress with: otil report "
                              f"{out}; wait for it to finish, or stop it (Ctrl-C, or kill -INT PID) and continue "
                              f"with: otil sweep --resume {out}") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"pid {os.getpid()} on {platform.node()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode())
-        _held[path] = 1
-        try:
-            yield
-        finally:
-            del _held[path]
+    _held[path] = _held.get(path, 0) + 1
+    try:
+        yield
     finally:
-        os.close(fd)  # closing the descriptor releases the flock
+        _held[path] -= 1
+        if not _held[path]:
+            del _held[path]
+        if fd is not None:
+            os.close(fd)  # closing the descriptor releases the flock
 
 
 def save_manifest(out: str, manifest: dict[str, Any]) -> None:
@@ -393,7 +388,7 @@ def _spawn(cmd: list[str], log: Any, env: dict[str, str]) -> subprocess.Popen:
                             env={**os.environ, **env}, preexec_fn=_detach)
 
 
-def _progress_frames(run_dir: str) -> int:
+def progress_frames(run_dir: str) -> int:
     """Frames a running cell has done: the last row of its train.csv (0 if none yet)."""
     try:
         with open(os.path.join(run_dir, "train.csv"), "rb") as f:
@@ -634,7 +629,7 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
         save_manifest(out, manifest)
 
     def tick(active: dict[str, str]) -> None:
-        bar.n = min(done_frames + sum(_progress_frames(d) for d in active.values()), total_frames)
+        bar.n = min(done_frames + sum(progress_frames(d) for d in active.values()), total_frames)
         bar.set_postfix_str(postfix(), refresh=False)
         bar.refresh()
 
@@ -722,4 +717,4 @@ def resume(out: str, **engine: Any) -> dict[str, Any]:
 
 
 __all__ = ["ENGINES", "STATES", "SweepError", "cell_id", "cell_status", "expand", "load_manifest", "locked",
-           "parse_grid", "parse_value", "plan", "resolve_demos", "resume", "run", "sweep"]
+           "parse_grid", "parse_value", "plan", "progress_frames", "resolve_demos", "resume", "run", "sweep"]
