@@ -99,6 +99,7 @@ def _rl_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=None, help="mini-batch size (default 256)")
     parser.add_argument("--agent", action="append", metavar="KEY=VALUE", help="any other backbone setting, e.g. update_every=1")
     parser.add_argument("--action-repeat", type=int, default=None, help="frames per agent step (DMC default 2)")
+    parser.add_argument("--backbone", choices=BACKBONE_CHOICES, default=None, help=BACKBONE_HELP)
 
 
 def _rl_backbone(args: argparse.Namespace, command: str) -> dict[str, Any]:
@@ -106,7 +107,7 @@ def _rl_backbone(args: argparse.Namespace, command: str) -> dict[str, Any]:
     agent = {k: v for k, v in (("lr", args.lr), ("batch_size", args.batch_size)) if v is not None}
     agent.update(_agent_pairs(args.agent, command))
     return {"hidden_dim": args.hidden_dim, "seed_frames": args.seed_frames, "agent_overrides": agent,
-            "env_kwargs": {} if args.action_repeat is None else {"action_repeat": args.action_repeat}}
+            "backbone": args.backbone, "env_kwargs": {} if args.action_repeat is None else {"action_repeat": args.action_repeat}}
 
 
 def _seeds(text: str) -> list[int]:
@@ -151,6 +152,10 @@ def _agent_pairs(pairs: list[str] | None, command: str) -> dict[str, object]:
     return agent
 
 
+BACKBONE_CHOICES = ("sac", "ddpg", "drqv2", "dqn")
+BACKBONE_HELP = ("RL backbone (default: by observations). States: sac (default) or ddpg (DrQ-v2's DDPG on states, "
+                 "noise std linear(1, 0.1) over 1M frames, Table 2); pixels: drqv2; Atari: dqn")
+
 #: rewarder overrides as flags: flag -> make_rewarder name
 REWARD_FLAGS = {
     "preprocessor": ("preprocessor", str, "f_phi: identity, expert_standardize, agent_standardize, discriminator, "
@@ -191,7 +196,7 @@ def _train(args: argparse.Namespace) -> int:
                           eval_episodes=args.eval_episodes,
                           device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
-                          reward_overrides=reward)
+                          reward_overrides=reward, backbone=args.backbone)
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
@@ -437,6 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     ag = tr.add_argument_group("backbone (defaults: the paper's Table 2)")
+    ag.add_argument("--backbone", choices=BACKBONE_CHOICES, default=None, help=BACKBONE_HELP)
     ag.add_argument("--hidden-dim", type=int, help="MLP width (paper 1024; 256 is the CPU preset)")
     ag.add_argument("--lr", type=float, help="learning rate (paper 1e-4)")
     ag.add_argument("--batch-size", type=int, help="mini-batch size (paper 256)")

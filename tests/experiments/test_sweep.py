@@ -88,6 +88,12 @@ def test_same_experiment_same_cell_and_default_overrides_are_dropped():
                      demos=None)
     d = sw.normalize({"env_id": ENV, "method": "otil"}, defaults={"frames": 2000}, demos=None)
     assert len({sw.cell_id(x) for x in (a, c, d)}) == 3 and "top_k=1" in sw.cell_id(c)
+    # the default backbone leaves the id as it was before the backbone key existed (existing sweeps resume)
+    assert sw.cell_id(b) == "dmc_cartpole_swingup__states__otil__s0__471baba2"
+    assert sw.cell_id(sw.normalize({"env_id": ENV, "method": "otil", "backbone": None}, defaults={"frames": 1000},
+                                   demos=None)) == sw.cell_id(b)
+    e = sw.normalize({"env_id": ENV, "method": "otil", "backbone": "ddpg"}, defaults={"frames": 1000}, demos=None)
+    assert "__ddpg__" in sw.cell_id(e) and sw.cell_id(e) != sw.cell_id(b)
 
 
 def test_grid_parsing_and_expansion():
@@ -114,6 +120,7 @@ def test_grid_parsing_and_expansion():
     (["--suite", "cost", "--tasks", "dmc:walker_walk", "--demos", "{dir}"], "no demonstrations for dmc:walker_walk"),
     (["--suite", "figure-99"], "unknown suite 'figure-99'; valid: states"),
     (["--grid", "method=otil"], "environment id None must look like PREFIX:NAME"),
+    (["--grid", "env=dmc:cartpole_swingup", "backbone=sac,dqn"], "backbone 'dqn' does not train from states"),
     (["--grid", "env=dmc:cartpole_swingup", "obs=pixels", "--demos", "{bad}"], "no demonstrations"),
 ])
 def test_bad_sweeps_fail_before_any_cell_runs(tmp_path, capsys, argv, message):

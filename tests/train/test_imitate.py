@@ -262,3 +262,35 @@ def test_loop_rewarder_syncs_the_target_encoder_every_p_episodes():
         versions.append(rewarder.preprocessor.version)
     assert versions == [1, 1, 2, 2, 2, 3]  # synced after episodes 3 and 6
     torch.testing.assert_close(target.weight, agent.encoder.weight)
+
+
+def test_ddpg_backbone_on_states_trains_evaluates_and_resumes(tmp_path):
+    """``--backbone ddpg``: Table 2's DDPG schedule on states, recorded, rebuilt by eval and resume."""
+    out = tmp_path / "ddpg"
+    rc = main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--out", str(out), "--frames", "2000",
+               "--eval-every", "1000", "--eval-episodes", "1", "--hidden-dim", "32", "--seed-frames", "1000",
+               "--batch-size", "64", "--backbone", "ddpg", "--checkpoint-every", "1000", "--no-progress"])
+    assert rc == 0
+    cfg = json.load(open(out / "config.json"))
+    assert cfg["agent"] == "ddpg" and cfg["args"]["backbone"] == "ddpg"
+    assert cfg["agent_config"]["std_schedule_frames"] == 1_000_000 and cfg["agent_config"]["hidden_dim"] == 32
+    ev = evaluate_run(str(out), episodes=1)
+    assert np.isfinite(ev["mean_return"])
+    more = resume_imitate(str(out), frames=3000, progress=False)
+    assert more["frames"] == 3000 and json.load(open(out / "config.json"))["agent"] == "ddpg"
+
+
+def test_a_backbone_that_does_not_fit_the_observations_fails_before_training(tmp_path):
+    base = {**FAST, "out": str(tmp_path / "run")}
+    with pytest.raises(ValueError, match="backbone 'drqv2' does not train from states.*valid there: sac, ddpg"):
+        imitate(**{**base, "backbone": "drqv2"})
+    with pytest.raises(ValueError, match="unknown backbone 'td3'; valid: ddpg, dqn, drqv2, sac"):
+        imitate(**{**base, "backbone": "td3"})
+    assert not os.path.exists(tmp_path / "run" / "train.csv")
+
+
+def test_cli_backbone_choices_are_the_backbones():
+    from otil.cli import BACKBONE_CHOICES
+    from otil.train.run import BACKBONES
+
+    assert sorted(BACKBONE_CHOICES) == sorted(b for bs in BACKBONES.values() for b in bs)

@@ -1,4 +1,4 @@
-"""DrQ-v2 (Yarats et al. 2021) for DMC from pixels.
+"""DrQ-v2 (Yarats et al. 2021) for DMC from pixels, and its DDPG form for states.
 
 DDPG with: DrQ-v2's conv encoder trained by the critic loss only; random-shift
 augmentation (pad 4, random crop, done with one bilinear ``grid_sample``);
@@ -6,6 +6,12 @@ n-step returns (the replay's ``nstep``, 3); clipped double Q; a deterministic
 actor with scheduled exploration noise, std = linear(1.0 -> 0.1 over
 ``std_schedule_frames``), clipped at 0.3 in the target policy smoothing.
 ``agent.encoder`` is the RL encoder that OTIL's target encoder copies (Eq. 10).
+
+With flat observations (``obs_shape=(d,)``) the same agent is the state-based
+DDPG that Table 2's "DDPG exploration schedule linear(1, 0.1, 1000000)
+(states)" describes: the encoder is the identity, there is no augmentation,
+and the rest (trunk, heads, noise schedule, clipped double Q) is unchanged.
+``otil train --backbone ddpg`` selects it; SAC stays the state default.
 """
 
 from __future__ import annotations
@@ -100,21 +106,30 @@ class Critic(nn.Module):
 class DrQv2:
     """DrQ-v2 agent: ``act(obs, step, eval_mode)``, ``update(replay, step)``, ``encoder``."""
 
-    def __init__(self, *, obs_shape: tuple[int, int, int], action_dim: int, config: DrQv2Config = DrQv2Config(),
+    def __init__(self, *, obs_shape: tuple[int, ...], action_dim: int, config: DrQv2Config = DrQv2Config(),
                  action_repeat: int = 2, device: str = "cpu", seed: int = 0) -> None:
         self.config, self.device, self.action_dim = config, torch.device(device), action_dim
         self.action_repeat = action_repeat
         self.seed_steps = config.seed_frames // action_repeat
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
-        self.encoder = ConvEncoder(obs_shape=obs_shape).to(self.device)
-        r, f, h = self.encoder.repr_dim, config.feature_dim, config.hidden_dim
+        self.pixels = len(obs_shape) == 3
+        if not self.pixels and len(obs_shape) != 1:
+            raise ValueError(f"DrQv2 takes pixel stacks (C, H, W) or flat states (d,), got observations shaped {obs_shape}")
+        self.encoder: nn.Module = ConvEncoder(obs_shape=obs_shape) if self.pixels else nn.Identity()  # type: ignore[arg-type]
+        self.encoder.to(self.device)
+        r = self.encoder.repr_dim if self.pixels else int(obs_shape[0])
+        f, h = config.feature_dim, config.hidden_dim
         self.actor = Actor(r, action_dim, f, h).to(self.device)
         self.critic = Critic(r, action_dim, f, h).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr)
+        # the identity encoder of states has nothing to train
+        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr) if self.pixels else None
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
+
+    def _augment(self, x: Tensor) -> Tensor:
+        return random_shift(x.float()) if self.pixels else x.float()
 
     def std(self, step: int) -> float:
         frac = min(step * self.action_repeat / self.config.std_schedule_frames, 1.0)
@@ -125,7 +140,7 @@ class DrQv2:
         if not eval_mode and step < self.seed_steps:
             return self.rng.uniform(-1.0, 1.0, size=self.action_dim).astype(np.float32)
         o = torch.as_tensor(obs, device=self.device)[None]
-        mu = self.actor(self.encoder(o))[0]
+        mu = self.actor(self.encoder(o if self.pixels else o.float()))[0]
         if eval_mode:
             return mu.cpu().numpy()
         a = mu + self.std(step) * torch.randn_like(mu)
@@ -136,20 +151,22 @@ class DrQv2:
         if step % c.update_every or len(replay) < c.batch_size or step < self.seed_steps:
             return {}
         b = replay.sample(c.batch_size, self.rng, self.device)
-        obs = self.encoder(random_shift(b.obs.float()))
+        obs = self.encoder(self._augment(b.obs))
         with torch.no_grad():
-            next_h = self.encoder(random_shift(b.next_obs.float()))
+            next_h = self.encoder(self._augment(b.next_obs))
             mu = self.actor(next_h)
             noise = (torch.randn_like(mu) * self.std(step)).clamp(-c.stddev_clip, c.stddev_clip)
             tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
             target = b.reward + b.discount * torch.min(tq1, tq2)
         q1, q2 = self.critic(obs, b.action.float())
         critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
-        self.encoder_opt.zero_grad(set_to_none=True)
-        self.critic_opt.zero_grad(set_to_none=True)
+        for opt in (self.encoder_opt, self.critic_opt):
+            if opt is not None:
+                opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
-        self.encoder_opt.step()
+        if self.encoder_opt is not None:
+            self.encoder_opt.step()
 
         h = obs.detach()
         mu = self.actor(h)
@@ -166,12 +183,15 @@ class DrQv2:
                 "q": float(q1.mean().detach()), "std": self.std(step)}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"config": asdict(self.config), "encoder": self.encoder.state_dict(), "actor": self.actor.state_dict(),
-                "critic": self.critic.state_dict(), "critic_target": self.critic_target.state_dict(),
-                "encoder_opt": self.encoder_opt.state_dict(), "actor_opt": self.actor_opt.state_dict(),
-                "critic_opt": self.critic_opt.state_dict(), "rng": self.rng.bit_generator.state}
+        parts = {k: getattr(self, k) for k in self._parts()}
+        return {"config": asdict(self.config), **{k: v.state_dict() for k, v in parts.items()},
+                "rng": self.rng.bit_generator.state}
+
+    def _parts(self) -> tuple[str, ...]:
+        return ("encoder", "actor", "critic", "critic_target", "actor_opt", "critic_opt") + (
+            ("encoder_opt",) if self.encoder_opt is not None else ())
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        for k in ("encoder", "actor", "critic", "critic_target", "encoder_opt", "actor_opt", "critic_opt"):
+        for k in self._parts():
             getattr(self, k).load_state_dict(state[k])
         self.rng.bit_generator.state = state["rng"]

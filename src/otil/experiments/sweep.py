@@ -70,7 +70,7 @@ STATES = ("pending", "running", "done", "failed", "interrupted")
 
 #: grid keys that are ``imitate`` arguments (``env`` is ``env_id``)
 RUN_KEYS = ("env_id", "obs", "method", "seed", "frames", "demos", "eval_every", "eval_episodes", "checkpoint_every",
-            "action_repeat", "device")
+            "action_repeat", "device", "backbone")
 #: backbone settings with a key of their own (any other: ``agent.NAME``)
 AGENT_KEYS = ("hidden_dim", "lr", "batch_size", "seed_frames")
 _ALIASES = {"env": "env_id", "sync_every": "update_every", "seeds": "seed"}
@@ -211,9 +211,18 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
     if not isinstance(env_id, str) or env_id.split(":", 1)[0] not in PREFIXES or ":" not in env_id:
         raise SweepError(f"environment id {env_id!r} must look like PREFIX:NAME with PREFIX in {', '.join(PREFIXES)}; "
                          "give it with --grid env=... or --tasks")
+    if p.get("backbone") is None:
+        p.pop("backbone", None)  # the default backbone: cell ids stay those of sweeps from before the key existed
     p["obs"] = p.get("obs") or ("pixels" if env_id.startswith("atari:") else "states")
     if p["obs"] not in OBS_KINDS:
         raise SweepError(f"obs must be one of {', '.join(OBS_KINDS)}, got {p['obs']!r}")
+    if "backbone" in p and env_id.split(":", 1)[0] in ("dmc", "atari"):  # gym: the action space decides, at start
+        from otil.train.run import check_backbone
+
+        try:
+            check_backbone(p["backbone"], "discrete" if env_id.startswith("atari:") else p["obs"])
+        except ValueError as exc:
+            raise SweepError(f"{env_id}: {exc}") from exc
     method = p["method"]
     if method not in METHODS:
         raise SweepError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
@@ -250,6 +259,8 @@ def cell_id(params: dict[str, Any]) -> str:
     parts += [f"{k}={_fmt(v)}" for k, v in sorted(params["agent_overrides"].items())]
     if params.get("action_repeat"):
         parts.append(f"ar={params['action_repeat']}")
+    if params.get("backbone"):
+        parts.append(params["backbone"])
     ident = {k: v for k, v in params.items() if k not in ("demos", "device")}
     ident["demos_sha256"] = _sha256(params["demos"])
     digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:8]

@@ -1,7 +1,7 @@
 """Imitation from observations (Algorithm 1, paper Appendix C): ``otil train``.
 
     demos = load_demos(path, obs=...)          # states, or pixel stacks
-    agent = SAC | DrQ-v2 | DQN                 # by observation type (Section 4.2)
+    agent = SAC | DrQ-v2 | DQN                 # by observation type (Section 4.2); --backbone ddpg on states
     rewarder = make_rewarder(method, demos)    # Table 1 row, or DAC's discriminator
     train(..., reward_fn=LoopRewarder(...))    # relabel each episode at its end
 
@@ -143,13 +143,15 @@ def imitate(
     env_kwargs: dict[str, Any] | None = None,
     agent_overrides: dict[str, Any] | None = None,
     reward_overrides: dict[str, Any] | None = None,
+    backbone: str | None = None,
     resume: bool = False,
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
     ``reward_overrides`` are any of :data:`otil.rewards.OVERRIDES` (each ablation
     of Figures 7-12 is one of them); ``agent_overrides`` any field of the
-    backbone's config. ``action_repeat`` overrides the environment's (DMC: 2);
+    backbone's config; ``backbone`` picks one of :data:`otil.train.run.BACKBONES`
+    (states: ``sac``, the default, or ``ddpg``). ``action_repeat`` overrides the environment's (DMC: 2);
     demos recorded at a smaller repeat that divides it are subsampled to match
     (:func:`otil.data.load_demos`'s ``stride``). Everything is checked before
     training starts. ``env_kwargs`` go to :func:`otil.envs.make`. The run
@@ -168,7 +170,7 @@ def imitate(
     env_kwargs = {**(env_kwargs or {}), **({} if action_repeat is None else {"action_repeat": action_repeat})}
     env, eval_env, agent, replay, name, agent_config = build(
         env_id=env_id, obs=obs, frames=frames, seed=seed, device=device, agent_overrides=agent_overrides,
-        env_kwargs=env_kwargs)
+        env_kwargs=env_kwargs, backbone=backbone)
     demo_set = load_demos(demos, obs=obs, env_id=env_id, frame_stack=_frame_stack(env, env_id, obs),
                           action_repeat=int(getattr(env, "action_repeat", 1)))
     check_demos(demo_set, env, obs)
@@ -183,7 +185,7 @@ def imitate(
             "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "video": video, "action_repeat": action_repeat,
             "env_kwargs": dict(env_kwargs), "agent_overrides": dict(agent_overrides or {}),
-            "reward_overrides": dict(reward_overrides or {})}
+            "reward_overrides": dict(reward_overrides or {}), "backbone": backbone}
     rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
     identity = demo_identity(demos, demo_set)
     config_path = os.path.join(out, "config.json")

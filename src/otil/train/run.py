@@ -25,19 +25,39 @@ def _agent_config(cls: type, overrides: dict[str, Any]) -> Any:
     return cls(**overrides)
 
 
+#: the backbones each kind of observation can train with; the first is the default (Section 4's pairing)
+BACKBONES = {"states": ("sac", "ddpg"), "pixels": ("drqv2",), "discrete": ("dqn",)}
+
+
+def check_backbone(backbone: str | None, kind: str) -> str:
+    """``backbone`` for observations of ``kind`` (a key of :data:`BACKBONES`), or the default when None."""
+    valid = BACKBONES[kind]
+    if backbone is None:
+        return valid[0]
+    if backbone not in valid:
+        every = sorted({b for bs in BACKBONES.values() for b in bs})
+        if backbone not in every:
+            raise ValueError(f"unknown backbone {backbone!r}; valid: {', '.join(every)}")
+        what = "discrete actions" if kind == "discrete" else f"{kind} with continuous actions"
+        raise ValueError(f"backbone {backbone!r} does not train from {what}; valid there: {', '.join(valid)}")
+    return backbone
+
+
 def build(
     *, env_id: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None = None,
     seed_frames: int | None = None, device: str = "cpu", agent_overrides: dict[str, Any] | None = None,
-    env_kwargs: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None, backbone: str | None = None,
 ) -> tuple[Any, Any, Any, Any, str, Any]:
     """Environment pair, backbone and replay for an observation type (Section 4's pairing).
 
-    States with a continuous action space: SAC. Pixels with continuous actions
-    (DMC): DrQ-v2 with a frame-once replay, n-step 3, buffer 150000. Discrete
-    actions (Atari): DQN, n-step 3, buffer 1M. Returns
-    (env, eval_env, agent, replay, agent name, agent config). ``agent_overrides``
-    sets any field of the backbone's config (e.g. ``{"lr": 3e-4}``); ``env_kwargs``
-    go to :func:`otil.envs.make` (e.g. ``{"action_repeat": 8}``).
+    States with a continuous action space: SAC (or ``backbone="ddpg"``: DrQ-v2's
+    DDPG on states, noise std linear(1, 0.1) over 1M frames as Table 2 lists for
+    states; n-step 1). Pixels with continuous actions (DMC): DrQ-v2 with a
+    frame-once replay, n-step 3, buffer 150000. Discrete actions (Atari): DQN,
+    n-step 3, buffer 1M. Returns (env, eval_env, agent, replay, agent name,
+    agent config). ``agent_overrides`` sets any field of the backbone's config
+    (e.g. ``{"lr": 3e-4}``); ``env_kwargs`` go to :func:`otil.envs.make` (e.g.
+    ``{"action_repeat": 8}``).
     """
     env = make(env_id, obs=obs, seed=seed, **(env_kwargs or {}))
     eval_env = make(env_id, obs=obs, seed=seed + 10_000, **(env_kwargs or {}))
@@ -46,22 +66,30 @@ def build(
     overrides.update(agent_overrides or {})
     steps = max(frames // repeat, 1)
     space, shape = env.action_space, env.observation_space.shape
-    if hasattr(space, "n"):
+    kind = "discrete" if hasattr(space, "n") else "pixels" if len(shape) == 3 else "states"
+    backbone = check_backbone(backbone, kind)
+    if kind == "discrete":
         config: Any = _agent_config(DQNConfig, overrides)
         agent: Any = DQN(obs_shape=shape, num_actions=int(space.n), config=config, action_repeat=repeat, device=device, seed=seed)
         replay: Any = PixelReplayBuffer(capacity=min(steps, 1_000_000), frame_shape=(1, *shape[1:]), action_shape=(),
                                         frame_stack=shape[0], action_dtype=np.int64, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "dqn", config
-    if len(shape) == 3:
+    if kind == "pixels":
         config = _agent_config(DrQv2Config, overrides)
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
         replay = PixelReplayBuffer(capacity=min(steps, 150_000), frame_shape=(3, *shape[1:]), action_shape=space.shape,
                                    frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "drqv2", config
-    config = _agent_config(SACConfig, overrides)
-    agent = SAC(obs_dim=shape[0], action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
+    if backbone == "ddpg":
+        config = _agent_config(DrQv2Config, {"std_schedule_frames": 1_000_000, **overrides})
+        agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device,
+                      seed=seed)
+    else:
+        config = _agent_config(SACConfig, overrides)
+        agent = SAC(obs_dim=shape[0], action_dim=space.shape[0], config=config, action_repeat=repeat, device=device,
+                    seed=seed)
     replay = ReplayBuffer(capacity=steps, obs_shape=shape, action_shape=space.shape, nstep=1, gamma=config.discount)
-    return env, eval_env, agent, replay, "sac", config
+    return env, eval_env, agent, replay, backbone, config
 
 
 def rl(
@@ -81,24 +109,26 @@ def rl(
     resume: bool = False,
     env_kwargs: dict[str, Any] | None = None,
     agent_overrides: dict[str, Any] | None = None,
+    backbone: str | None = None,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
-    SAC from states, DrQ-v2 from pixels, DQN on Atari (see :func:`build`).
+    SAC (or ``backbone="ddpg"``) from states, DrQ-v2 from pixels, DQN on Atari (see :func:`build`).
     ``resume=True`` continues the run in ``out`` from its last checkpoint.
     """
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
                                                        hidden_dim=hidden_dim, seed_frames=seed_frames, device=device,
-                                                       env_kwargs=env_kwargs, agent_overrides=agent_overrides)
+                                                       env_kwargs=env_kwargs, agent_overrides=agent_overrides,
+                                                       backbone=backbone)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every)
     os.makedirs(out, exist_ok=True)
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
-            "agent_overrides": dict(agent_overrides or {})}
+            "agent_overrides": dict(agent_overrides or {}), "backbone": backbone}
     if not resume:
         with open(os.path.join(out, "config.json"), "w") as f:
             json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
@@ -168,16 +198,17 @@ def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, 
     args = cfg["args"]
     _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
                                    seed=seed, device=device, agent_overrides=cfg["agent_config"],
-                                   env_kwargs=run_env_kwargs(args))
+                                   env_kwargs=run_env_kwargs(args), backbone=cfg.get("agent"))
     agent.load_state_dict(torch.load(os.path.join(run_dir, "agent.pt"), map_location=device, weights_only=False))
     return agent, env, cfg
 
 
-def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC, dict[str, Any]]:
-    """The trained state-based (SAC) agent of an ``otil rl`` run: the experts demos are rolled out from."""
+def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC | DrQv2, dict[str, Any]]:
+    """The trained state-based agent (SAC or DDPG) of an ``otil rl`` run: the experts demos are rolled out from."""
     agent, _, cfg = load_run(run_dir, device=device)
-    if cfg.get("agent") != "sac":
-        raise ValueError(f"{run_dir}: demos are rolled out from state-based (SAC) experts, this run used {cfg.get('agent')}")
+    if cfg.get("agent") not in BACKBONES["states"]:
+        raise ValueError(f"{run_dir}: demos are rolled out from state-based experts "
+                         f"({' or '.join(BACKBONES['states'])}), this run used {cfg.get('agent')}")
     return agent, cfg
 
 
