@@ -44,6 +44,7 @@ def main() -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed-frames", type=int, default=4000)
     p.add_argument("--eval-every", type=int, default=5000)
+    p.add_argument("--backbone", choices=["sac", "ddpg"], default=None, help="state backbone (default sac)")
     p.add_argument("--workers", type=int, default=1,
                    help="runs at a time (default 1, each with every core, as docs/benchmarks.md measured)")
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "imitation"))
@@ -51,7 +52,7 @@ def main() -> None:
     agent = {"hidden_dim": a.hidden_dim, "lr": a.lr, "seed_frames": a.seed_frames}
     print(f"# imitation benchmark, {date.today()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print(f"backbone SAC {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
+    print(f"backbone {(a.backbone or 'sac').upper()} {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
     tasks = []
     for task in a.tasks:
         demos = os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
@@ -62,7 +63,7 @@ def main() -> None:
     # one sweep cell per (task, method, seed); finished cells are skipped, interrupted ones resume
     sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames,
           defaults={"eval_every": a.eval_every, "eval_episodes": 5, "checkpoint_every": a.frames // 4,
-                    "action_repeat": a.action_repeat, "agent_overrides": agent},
+                    "action_repeat": a.action_repeat, "agent_overrides": agent, "backbone": a.backbone},
           workers=a.workers, progress=False)
     res = report([a.out], os.path.join(a.out, "report"))
     print("\n" + res["table"] + "\n")
