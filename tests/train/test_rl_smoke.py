@@ -102,3 +102,20 @@ def test_a_finished_run_trains_further_with_a_larger_budget_as_if_planned(tmp_pa
     cfg = json.load(open(tmp_path / "run" / "config.json"))
     assert cfg["args"]["frames"] == cfg["loop"]["frames"] == 3000 and cfg["extended_from"] == [2000]
     assert got["final_eval_return"] == ref["final_eval_return"]
+
+
+def test_a_ddpg_expert_rolls_out_demos(tmp_path):
+    """The paper's experts are DDPG (Section 4.1): ``otil rl --backbone ddpg`` runs make demos too."""
+    from otil.cli import main
+    from otil.data import load_demos
+    from otil.train.run import make_demos
+
+    out = tmp_path / "ddpg"
+    assert main(["rl", "--env", "dmc:cartpole_swingup", "--frames", "1000", "--hidden-dim", "16", "--seed-frames", "500",
+                 "--batch-size", "64", "--backbone", "ddpg", "--eval-every", "1000", "--eval-episodes", "1",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["agent"] == "ddpg"
+    res = make_demos(expert=str(out), out=str(tmp_path / "d.npz"), num_demos=1, progress=False)
+    assert load_demos(res["path"], obs="states").observations[0].shape == (501, 5)
+    with pytest.raises(SystemExit):  # argparse refuses a backbone it does not know
+        main(["rl", "--env", "dmc:cartpole_swingup", "--backbone", "td3", "--out", str(tmp_path / "x")])
