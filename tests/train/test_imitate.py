@@ -278,6 +278,10 @@ def test_ddpg_backbone_on_states_trains_evaluates_and_resumes(tmp_path):
     assert np.isfinite(ev["mean_return"])
     more = resume_imitate(str(out), frames=3000, progress=False)
     assert more["frames"] == 3000 and json.load(open(out / "config.json"))["agent"] == "ddpg"
+    from otil.experiments.report import find_runs
+
+    imitate(out=str(tmp_path / "sac"), method="otil", **{**FAST, "frames": 1000})
+    assert sorted(r.method for r in find_runs([str(tmp_path)])) == ["otil", "otil [ddpg]"]  # not one curve
 
 
 def test_a_backbone_that_does_not_fit_the_observations_fails_before_training(tmp_path):

@@ -80,6 +80,8 @@ def _load(path: str) -> Run | None:
         return None
     args = cfg.get("args", {})
     method = cfg.get("method") or ("rl (true reward)" if cfg.get("command") == "rl" else "?")
+    if args.get("backbone"):  # chosen explicitly (--backbone): runs of one method on two backbones stay apart
+        method = f"{method} [{args['backbone']}]"
     label = cfg.get("label") or method
     try:
         with open(os.path.join(path, "summary.json")) as f:
