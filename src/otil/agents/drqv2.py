@@ -183,8 +183,7 @@ class DrQv2:
                 "q": float(q1.mean().detach()), "std": self.std(step)}
 
     def state_dict(self) -> dict[str, Any]:
-        parts = {k: getattr(self, k) for k in self._parts()}
-        return {"config": asdict(self.config), **{k: v.state_dict() for k, v in parts.items()},
+        return {"config": asdict(self.config), **{k: getattr(self, k).state_dict() for k in self._parts()},
                 "rng": self.rng.bit_generator.state}
 
     def _parts(self) -> tuple[str, ...]:
