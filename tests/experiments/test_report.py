@@ -94,3 +94,16 @@ def test_report_of_only_unfinished_runs_says_to_pass_partial(tmp_path):
     _run_dir(tmp_path / "runs" / "s0", 0, [5], {"interrupted": True})
     with pytest.raises(FileNotFoundError, match="--partial"):
         report([str(tmp_path / "runs")], str(tmp_path / "rep"))
+
+
+def test_report_of_one_seed_gives_no_interval(tmp_path):
+    from otil.experiments.report import report
+
+    _run_dir(tmp_path / "runs" / "s0", 0, [50, 90], {"interrupted": False})
+    res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
+    assert "90.0 (1 seed, no CI)" in res["table"] and "0.90 (1 seed, no CI)" in res["table"]
+    assert "±" not in res["table"].splitlines()[-1]
+    _run_dir(tmp_path / "runs" / "s1", 1, [50, 70], {"interrupted": False})
+    res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
+    half = stats.t.ppf(0.95, 1) * np.std([90, 70], ddof=1) / np.sqrt(2)
+    assert f"80.0 ± {half:.1f}" in res["table"]

@@ -220,12 +220,17 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     """The summary table (what ``otil report`` prints and writes)."""
     lines = ["| task | method | seeds | frames | final return (90% CI) | / expert | reached 90% | median frames to 90% |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
+    def pm(mean: float, half: float, digits: int, n: int) -> str:
+        # one seed has no interval: "± 0.0" would read as certainty
+        return f"{mean:.{digits}f} ± {half:.{digits}f}" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
+
     for r in rows:
-        norm = f"{r['normalized']:.2f} ± {r['normalized_ci']:.2f}" if "normalized" in r else "-"
+        n = r["seeds"]
+        norm = pm(r["normalized"], r["normalized_ci"], 2, n) if "normalized" in r else "-"
         med = r.get("median_frames_to_90")
         seeds = f"{r['seeds']} ({r['unfinished']} unfinished)" if r.get("unfinished") else str(r["seeds"])
         lines.append(f"| {r['env_id']} | {r['method']} | {seeds} | {r['frames']} | "
-                     f"{r['final_return']:.1f} ± {r['final_return_ci']:.1f} | {norm} | {r.get('reached_90', '-')} | "
+                     f"{pm(r['final_return'], r['final_return_ci'], 1, n)} | {norm} | {r.get('reached_90', '-')} | "
                      f"{'-' if med is None else f'{med:.0f}'} |")
     return "\n".join(lines)
 
