@@ -225,12 +225,11 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         return f"{mean:.{digits}f} ± {half:.{digits}f}" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
 
     for r in rows:
-        n = r["seeds"]
-        norm = pm(r["normalized"], r["normalized_ci"], 2, n) if "normalized" in r else "-"
+        norm = pm(r["normalized"], r["normalized_ci"], 2, r["seeds"]) if "normalized" in r else "-"
         med = r.get("median_frames_to_90")
         seeds = f"{r['seeds']} ({r['unfinished']} unfinished)" if r.get("unfinished") else str(r["seeds"])
         lines.append(f"| {r['env_id']} | {r['method']} | {seeds} | {r['frames']} | "
-                     f"{pm(r['final_return'], r['final_return_ci'], 1, n)} | {norm} | {r.get('reached_90', '-')} | "
+                     f"{pm(r['final_return'], r['final_return_ci'], 1, r['seeds'])} | {norm} | {r.get('reached_90', '-')} | "
                      f"{'-' if med is None else f'{med:.0f}'} |")
     return "\n".join(lines)
 
