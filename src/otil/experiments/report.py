@@ -216,20 +216,21 @@ def plot_normalized(runs: list[Run], path: str) -> str:
     return path
 
 
+def _pm(mean: float, half: float, digits: int, n: int) -> str:
+    """``mean ± half``; one seed has no interval, and "± 0.0" would read as certainty."""
+    return f"{mean:.{digits}f} ± {half:.{digits}f}" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The summary table (what ``otil report`` prints and writes)."""
     lines = ["| task | method | seeds | frames | final return (90% CI) | / expert | reached 90% | median frames to 90% |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
-    def pm(mean: float, half: float, digits: int, n: int) -> str:
-        # one seed has no interval: "± 0.0" would read as certainty
-        return f"{mean:.{digits}f} ± {half:.{digits}f}" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
-
     for r in rows:
-        norm = pm(r["normalized"], r["normalized_ci"], 2, r["seeds"]) if "normalized" in r else "-"
+        norm = _pm(r["normalized"], r["normalized_ci"], 2, r["seeds"]) if "normalized" in r else "-"
         med = r.get("median_frames_to_90")
         seeds = f"{r['seeds']} ({r['unfinished']} unfinished)" if r.get("unfinished") else str(r["seeds"])
         lines.append(f"| {r['env_id']} | {r['method']} | {seeds} | {r['frames']} | "
-                     f"{pm(r['final_return'], r['final_return_ci'], 1, r['seeds'])} | {norm} | {r.get('reached_90', '-')} | "
+                     f"{_pm(r['final_return'], r['final_return_ci'], 1, r['seeds'])} | {norm} | {r.get('reached_90', '-')} | "
                      f"{'-' if med is None else f'{med:.0f}'} |")
     return "\n".join(lines)
 
