@@ -72,7 +72,7 @@ def main() -> None:
     for dirpath, _d, files in sorted(os.walk(a.out)):
         if "summary.json" in files and "config.json" in files:
             cfg, s = (json.load(open(os.path.join(dirpath, f))) for f in ("config.json", "summary.json"))
-            if s.get("time_split"):
+            if s.get("time_split") and not s.get("interrupted"):  # a stopped run is partial: its split is of its first frames
                 splits.setdefault(cfg["method"], []).append((s["time_split"], s["fps"]))
     for method, rows in sorted(splits.items()):
         share = {k: 100 * np.mean([r[0][f"{k}_share"] for r in rows]) for k in ("env", "act", "update", "rewarder", "eval", "other")}
