@@ -27,7 +27,7 @@ import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src"))
 
-from otil.experiments.report import report  # noqa: E402
+from otil.experiments.report import find_runs, report  # noqa: E402
 from otil.experiments.sweep import sweep  # noqa: E402
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
@@ -69,11 +69,12 @@ def main() -> None:
     print("\n" + res["table"] + "\n")
     print("| method | env | act | update | rewarder | eval | other | frames/s |\n|---|---:|---:|---:|---:|---:|---:|---:|")
     splits: dict[str, list] = {}
-    for dirpath, _d, files in sorted(os.walk(a.out)):
-        if "summary.json" in files and "config.json" in files:
-            cfg, s = (json.load(open(os.path.join(dirpath, f))) for f in ("config.json", "summary.json"))
-            if s.get("time_split") and not s.get("interrupted"):  # a stopped run is partial: its split is of its first frames
-                splits.setdefault(cfg["method"], []).append((s["time_split"], s["fps"]))
+    for run in find_runs([a.out]):
+        if run.finished:  # a stopped run is partial: its split is of its first frames
+            with open(os.path.join(run.path, "summary.json")) as f:
+                s = json.load(f)
+            if s.get("time_split"):
+                splits.setdefault(run.method, []).append((s["time_split"], s["fps"]))
     for method, rows in sorted(splits.items()):
         share = {k: 100 * np.mean([r[0][f"{k}_share"] for r in rows]) for k in ("env", "act", "update", "rewarder", "eval", "other")}
         print(f"| {method} | " + " | ".join(f"{share[k]:.1f}%" for k in share) + f" | {np.mean([r[1] for r in rows]):.0f} |")
