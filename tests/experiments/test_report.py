@@ -107,3 +107,35 @@ def test_report_of_one_seed_gives_no_interval(tmp_path):
     res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
     half = stats.t.ppf(0.95, 1) * np.std([90, 70], ddof=1) / np.sqrt(2)
     assert f"80.0 ± {half:.1f}" in res["table"]
+
+
+def _override_run(path, seed, *, reward=None, agent=None, backbone=None, final=90.0):
+    import json
+
+    path.mkdir(parents=True)
+    args = {"env_id": "dmc:t", "seed": seed, "reward_overrides": reward or {}, "agent_overrides": agent or {},
+            "backbone": backbone}
+    (path / "config.json").write_text(json.dumps({"method": "otil", "args": args, "demos": {"mean_return": 100.0}}))
+    (path / "eval.csv").write_text(f"frame,eval_return\n10,50\n20,{final}\n")
+    (path / "summary.json").write_text(json.dumps({"interrupted": False}))
+
+
+def test_runs_of_one_method_with_different_overrides_are_not_averaged_together(tmp_path):
+    from otil.experiments.report import find_runs, report
+
+    shared = {"hidden_dim": 256, "lr": 3e-4}  # every run has these: they stay out of the labels
+    _override_run(tmp_path / "a" / "s0", 0, agent=shared, final=90.0)
+    _override_run(tmp_path / "a" / "s1", 1, agent=shared, final=70.0)
+    _override_run(tmp_path / "b" / "s0", 0, agent=shared, reward={"cost": "euclidean", "eps": 0.1}, final=40.0)
+    _override_run(tmp_path / "c" / "s0", 0, agent={**shared, "update_every": 1}, reward={"update_every": 10})
+    _override_run(tmp_path / "d" / "s0", 0, agent={**shared, "lr": 1e-4}, backbone="ddpg")
+    labels = sorted(r.method for r in find_runs([str(tmp_path)]))
+    assert labels == ["otil", "otil", "otil [ddpg]",  # one ddpg run: nothing to tell apart within its group
+                      "otil agent.update_every=1,update_every=10", "otil cost=euclidean,eps=0.1"]
+    rows = {r["method"]: r for r in report([str(tmp_path)], str(tmp_path / "rep"))["rows"]}
+    assert rows["otil"]["seeds"] == 2 and rows["otil"]["final_return"] == pytest.approx(80.0)
+    assert rows["otil cost=euclidean,eps=0.1"]["final_return"] == pytest.approx(40.0)
+    _override_run(tmp_path / "e" / "s0", 0, agent={**shared, "lr": 1e-4}, backbone="ddpg")
+    _override_run(tmp_path / "f" / "s0", 0, agent=shared, backbone="ddpg")
+    assert sorted(r.method for r in find_runs([str(tmp_path / d) for d in "def"])) == [
+        "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0003"]

@@ -5,7 +5,9 @@ and ``eval.csv``, and ``summary.json`` once it ends. A run still in progress (no
 summary) or stopped (``"interrupted": true``) has not finished: its last
 evaluation is not a final return, so it is left out and listed, unless asked
 for (``partial=True``, ``otil report --runs ... --partial``). Runs are grouped
-by task and method; seeds of one group are aggregated as the paper's figures do:
+by task and method, and by the overrides they were trained with where those
+differ between runs of one method (each group is labelled with them, e.g.
+``otil cost=euclidean``); seeds of one group are aggregated as the paper's figures do:
 
 - learning curves (Figures 4-6): the mean true return across seeds with a 90%
   confidence band, mean +- t_{0.95, n-1} * s / sqrt(n) (Student's t, since
@@ -49,6 +51,8 @@ class Run:
     returns: np.ndarray
     expert_return: float | None
     finished: bool = True  # summary.json says the run ended (not in progress, not interrupted)
+    settings: tuple[tuple[str, str], ...] = ()  # its overrides: the rewarder's, the backbone's (agent.*), action repeat
+    labelled: bool = False  # its label was given (a sweep's), not made from the method
 
     @property
     def final(self) -> float:
@@ -68,7 +72,35 @@ def find_runs(paths: list[str]) -> list[Run]:
                     runs.append(run)
     if not runs:
         raise FileNotFoundError(f"no runs (directories with config.json and eval.csv) under {', '.join(paths)}")
-    return runs
+    return _tell_apart(runs)
+
+
+def _tell_apart(runs: list[Run]) -> list[Run]:
+    """Runs of one task and method that were trained with different overrides (an ablation next to the
+    defaults, two learning rates) would be averaged into one curve: label each with the settings that
+    differ within its group, e.g. ``otil [ddpg] cost=euclidean,eps=0.1``. Settings all runs share stay out."""
+    groups: dict[tuple[str, str], list[int]] = defaultdict(list)
+    for i, r in enumerate(runs):
+        if not r.labelled:
+            groups[(r.env_id, r.method)].append(i)
+    out = list(runs)
+    for members in groups.values():
+        settings = [dict(runs[i].settings) for i in members]
+        keys = sorted({k for s in settings for k in s})
+        differ = [k for k in keys if len({s.get(k) for s in settings}) > 1]
+        rewarder_keys = {k for k in keys if not k.startswith("agent.")}
+        for i, s in zip(members, settings):
+            shown = ",".join(f"{_setting_name(k, rewarder_keys)}={s[k]}" for k in differ if k in s)
+            if shown:
+                out[i] = dataclasses.replace(runs[i], method=f"{runs[i].method} {shown}")
+    return out
+
+
+def _setting_name(key: str, rewarder_keys: set[str]) -> str:
+    """A backbone setting (``agent.lr``) is shown bare (``lr``) unless the rewarder has one of that name
+    (``update_every``: how often the agent statistics refresh, and how often the backbone updates)."""
+    bare = key.removeprefix("agent.")
+    return key if bare != key and bare in rewarder_keys else bare
 
 
 def _load(path: str) -> Run | None:
@@ -83,6 +115,9 @@ def _load(path: str) -> Run | None:
     if args.get("backbone"):  # chosen explicitly (--backbone): runs of one method on two backbones stay apart
         method = f"{method} [{args['backbone']}]"
     label = cfg.get("label") or method
+    settings = {**args.get("reward_overrides", {}), **{f"agent.{k}": v for k, v in args.get("agent_overrides", {}).items()}}
+    if args.get("action_repeat") is not None:
+        settings["action_repeat"] = args["action_repeat"]
     try:
         with open(os.path.join(path, "summary.json")) as f:
             finished = not json.load(f).get("interrupted")
@@ -90,7 +125,8 @@ def _load(path: str) -> Run | None:
         finished = False
     return Run(path=path, env_id=args.get("env_id", "?"), method=label, seed=int(args.get("seed", 0)),
                frames=np.array([int(r["frame"]) for r in rows]), returns=np.array([float(r["eval_return"]) for r in rows]),
-               expert_return=(cfg.get("demos") or {}).get("mean_return"), finished=finished)
+               expert_return=(cfg.get("demos") or {}).get("mean_return"), finished=finished,
+               settings=tuple(sorted((k, str(v)) for k, v in settings.items())), labelled=bool(cfg.get("label")))
 
 
 def mean_ci(x: np.ndarray, level: float = 0.90) -> tuple[np.ndarray, np.ndarray]:
@@ -147,12 +183,18 @@ def summarize(runs: list[Run]) -> list[dict[str, Any]]:
     return rows
 
 
+def _frames_tick(x: float, _pos: int) -> str:
+    """Frames on an axis: 300k, 1.5M."""
+    return f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
+
+
 def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
     """Figure 4-6 style: one panel per task, mean return with a 90% band per method, expert as a dashed line."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     groups = group(runs)
     tasks = sorted({env for env, _ in groups})
@@ -172,13 +214,17 @@ def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
             ax.axhline(expert, color="k", ls="--", lw=1, label="expert")
         ax.set_title(task)
         ax.set_xlabel("frames")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_tick))
         ax.set_ylabel("episode return (true)")
-        ax.legend(fontsize=8)
+        if max(len(label) for label in ax.get_legend_handles_labels()[1]) > 28:
+            ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18))  # long labels: under the panel
+        else:
+            ax.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -209,9 +255,9 @@ def plot_normalized(runs: list[Run], path: str) -> str:
     ax.axhline(1.0, color="k", ls="--", lw=1)
     ax.set_xticks([i + width * (len(methods) - 1) / 2 for i in range(len(tasks))], tasks)
     ax.set_ylabel("final return / expert return")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # beside the bars, never over them
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
 
