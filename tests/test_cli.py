@@ -22,3 +22,17 @@ def test_presets_table(capsys):
 def test_console_script_help():
     out = subprocess.run([sys.executable, "-m", "otil.cli", "--help"], capture_output=True, text=True, check=True).stdout
     assert "rewards-demo" in out and "presets" in out
+
+
+def test_every_subcommand_help_reads_cleanly():
+    """argparse %-formats argument help but prints descriptions as written: a doubled %% there shows up doubled."""
+    import argparse
+
+    from otil.cli import build_parser
+
+    parser = build_parser()
+    (subs,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert len(subs.choices) > 5
+    for name, sub in subs.choices.items():
+        text = sub.format_help()
+        assert "%%" not in text and "%(" not in text, name
