@@ -243,7 +243,8 @@ def _rescore(args: argparse.Namespace) -> int:
     from otil.experiments import rescore as rs
 
     variants = [rs.parse_variant(v) for v in args.variant or []]
-    res = rs.rescore(args.run, variants=variants, frames=args.frames, device=args.device, progress=not args.no_progress)
+    res = rs.rescore(args.run, variants=variants, frames=args.frames, demos=args.demos, device=args.device,
+                     progress=not args.no_progress)
     print(rs.markdown(res))
     if args.plot:
         print(f"wrote {rs.plot(res, args.plot)}")
@@ -476,13 +477,19 @@ def build_parser() -> argparse.ArgumentParser:
         "run's own rewarder or any preset with overrides, and compare each rewarder's imitation returns with the "
         "true returns by rank correlation. Near 1: the reward orders the episodes as the task does; near 0: it "
         "cannot tell the agent's better episodes from its worse ones, and training on it can stall. The run's own "
-        "rewarder reproduces the logged imitation returns (SIL's and DAC's are rescored with their final discriminator).",
+        "rewarder reproduces the logged imitation returns (SIL's and DAC's are rescored with their final discriminator). "
+        "An 'otil rl' run (the true reward) can be rescored too, against --demos: how would a reward rank the episodes "
+        "of a learner that gets the task?",
         epilog="examples:\n"
         "  otil rescore --run runs/walker_otil --frames 200000:300000\n"
+        "  otil rescore --run runs/walker_rl --demos data/demos/walker_walk.npz --variant otil --variant pwil\n"
         "  otil rescore --run runs/walker_otil --variant otil \\\n"
         "      --variant euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1 --variant pwil \\\n"
         "      --plot rescore.png")
-    rs.add_argument("--run", required=True, help="run directory of 'otil train' on states, with its checkpoint.pt")
+    rs.add_argument("--run", required=True, help="run directory of 'otil train' or 'otil rl' on states, with its "
+                    "checkpoint.pt")
+    rs.add_argument("--demos", help="demonstration set to score against (default: the run's own; needed for an "
+                    "'otil rl' run)")
     rs.add_argument("--variant", action="append", metavar="[LABEL=]PRESET[,key=value...]",
                     help="a rewarder to score with (repeatable). PRESET: otil, pwil, sil, gwil, gdtw, or dac (a dac "
                     "run's own discriminator); keys: preprocessor, cost, solver, squash, aggregate, top_k, scale, beta, "

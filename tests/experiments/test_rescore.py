@@ -108,7 +108,8 @@ def test_runs_that_cannot_be_rescored(otil_run, tmp_path, capsys):
         return d
 
     cases = [
-        (copy("rl", edit=lambda c: c.update(command="rl")), "made by 'otil rl', not 'otil train'"),
+        (copy("rl", edit=lambda c: c.update(command="rl")), "made by 'otil rl'.*give the demos.*--demos"),
+        (copy("demos", edit=lambda c: c.update(command="demos")), "made by 'otil demos', not 'otil train' or 'otil rl'"),
         (copy("pix", edit=lambda c: c.update(obs="pixels")), "state runs only"),
         (copy("norew", edit=lambda c: c.update(rewarder={})), "records no rewarder.*e.g. --variant otil"),
         (copy("nockpt", drop="checkpoint.pt"), "has no checkpoint.pt"),
@@ -132,3 +133,31 @@ def test_a_dac_run_is_rescored_with_its_final_discriminator(tmp_path):
     assert own["returns"][-1] == pytest.approx(logged["returns"][-1], rel=1e-4)
     assert not np.allclose(own["returns"][0], logged["returns"][0], rtol=1e-3)
     assert rescore(out, frames="0:3000", variants=[parse_variant("otil")], progress=False)["rows"][1]["label"] == "otil"
+
+
+def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
+    """A true-reward run has no reward of its own: it is scored against --demos, and its episodes line up with its log."""
+    import torch
+
+    from otil.train.run import rl
+
+    out = str(tmp_path / "rl")
+    rl(env_id="dmc:cartpole_swingup", out=out, frames=4000, eval_every=4000, eval_episodes=1, progress=False,
+       hidden_dim=32, seed_frames=1000, agent_overrides={"batch_size": 64})
+    with pytest.raises(RescoreError, match="made by 'otil rl'.*--demos"):
+        rescore(out, frames="0:4000", variants=[parse_variant("otil")], progress=False)
+    with pytest.raises(RescoreError, match="holds demos of dmc:walker_walk, but the run is on dmc:cartpole_swingup"):
+        rescore(out, frames="0:4000", variants=[parse_variant("otil")], demos="data/demos/walker_walk.npz", progress=False)
+    res = rescore(out, frames="0:4000", variants=[parse_variant("otil"), parse_variant("pwil")], demos=SHIPPED_DEMOS,
+                  progress=False)
+    assert [r["label"] for r in res["rows"]] == ["otil", "pwil"] and res["episodes"] == 4  # no logged row
+    # the episodes rescored are the logged ones: the replay's rewards, summed per episode, are the log's true returns
+    replay = torch.load(os.path.join(out, "checkpoint.pt"), weights_only=False)["replay"]
+    sums = np.add.reduceat(np.asarray(replay["reward"])[: int(replay["size"])], [0, 500, 1000, 1500])
+    np.testing.assert_allclose(res["true"], sums, rtol=1e-5)
+    for row in res["rows"]:
+        assert np.isfinite(row["returns"]).all() and np.ptp(row["returns"]) > 0
+        assert row["spearman"] == pytest.approx(np.corrcoef(_ranks(row["returns"]), _ranks(res["true"]))[0, 1])
+    assert main(["rescore", "--run", out, "--frames", "0:4000", "--demos", SHIPPED_DEMOS, "--variant", "otil",
+                 "--no-progress"]) == 0
+    assert "| otil | otil |" in capsys.readouterr().out

@@ -143,30 +143,40 @@ def _frames_window(text: str | None) -> tuple[int | None, int | None]:
 
 
 def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str | tuple[int | None, int | None] | None = None,
-            device: str = "cpu", progress: bool = True) -> dict[str, Any]:
+            demos: str | None = None, device: str = "cpu", progress: bool = True) -> dict[str, Any]:
     """Score a window of ``run_dir``'s stored episodes with ``variants`` (default: the run's own rewarder).
 
-    ``frames``: ``"START:END"`` (or a tuple) selects the episodes that ended in
-    (START, END] frames; default the last third of the stored episodes. Returns
-    ``{"run", "frames", "episodes", "true", "rows"}``: ``rows[0]`` is the logged
-    imitation return, then one row per variant with ``label``, ``spec``,
-    ``returns``, ``spearman``, ``kendall`` and ``seconds_per_episode``.
+    ``run_dir`` is an ``otil train`` run on states, or an ``otil rl`` run (the true
+    reward: how would a reward rank a learner that gets the task?), which needs
+    ``demos`` and ``variants``. ``demos``: the demonstration set to score against
+    (default: the run's own, checked unchanged). ``frames``: ``"START:END"`` (or
+    a tuple) selects the episodes that ended in (START, END] frames; default the
+    last third of the stored episodes. Returns ``{"run", "frames", "episodes",
+    "true", "rows"}``: for a train run ``rows[0]`` is the logged imitation return;
+    then one row per variant with ``label``, ``spec``, ``returns``, ``spearman``,
+    ``kendall`` and ``seconds_per_episode``.
     """
     from scipy.stats import kendalltau, spearmanr
     from tqdm import tqdm
 
     from otil.data import load_demos
-    from otil.data.demos import file_sha256
+    from otil.data.demos import DemoError, file_sha256
     from otil.rewards import RewarderInputError, resolve_config
-    from otil.train.imitate import make_method_rewarder
+    from otil.train.imitate import make_method_rewarder, setting_of
 
     cfg_path, ckpt_path = os.path.join(run_dir, "config.json"), os.path.join(run_dir, ckpt.CHECKPOINT)
     if not os.path.exists(cfg_path):
         raise RescoreError(f"{run_dir} has no config.json: not an otil run directory")
     with open(cfg_path) as f:
         cfg = json.load(f)
-    if cfg.get("command") != "train":
-        raise RescoreError(f"{run_dir} was made by 'otil {cfg.get('command')}', not 'otil train': it has no imitation reward")
+    command = cfg.get("command")
+    if command == "rl" and (demos is None or not variants):
+        raise RescoreError(f"{run_dir} was made by 'otil rl': it learned from the true reward and has no imitation reward "
+                           "of its own; give the demos to score against and the rewarders, e.g. --demos "
+                           "data/demos/TASK.npz --variant otil")
+    if command not in ("train", "rl"):
+        raise RescoreError(f"{run_dir} was made by 'otil {command}', not 'otil train' or 'otil rl': it has no "
+                           "episodes of a task to rescore")
     if cfg.get("obs") != "states":
         raise RescoreError(f"{run_dir} learns from {cfg.get('obs')}; rescore works on state runs only "
                            "(the pixel replay keeps frames, not each episode's observations)")
@@ -184,7 +194,8 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
                                    "(saved in its checkpoint) can be rescored")
             continue
         try:
-            pre = resolve_config(v.preset, pixels=False, setting=cfg.get("setting"), overrides=v.overrides)["preprocessor"]
+            pre = resolve_config(v.preset, pixels=False, setting=cfg.get("setting") or "states",
+                                 overrides=v.overrides)["preprocessor"]
         except RewarderInputError as exc:
             raise RescoreError(f"variant {v.label!r}: {exc}") from exc
         if pre in _UNSUPPORTED_PRE:
@@ -216,28 +227,35 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     episodes = [stored[i] for i in pick]
     idx = first + pick
     true = np.array([float(rows[i]["true_return"]) for i in idx])
-    logged = np.array([float(rows[i]["imitation_return"]) for i in idx])
+    logged = np.array([float(rows[i]["imitation_return"] or "nan") for i in idx])  # empty in an rl run's log
     if np.ptp(true) == 0:
         raise RescoreError("every episode in the window has the same true return; there is nothing to rank")
 
-    demos_cfg = cfg["demos"]
-    if not os.path.exists(demos_cfg["path"]):
-        raise RescoreError(f"the run's demos {demos_cfg['path']} are gone; rescore needs them")
-    if file_sha256(demos_cfg["path"]) != demos_cfg["sha256"]:
-        raise RescoreError(f"{demos_cfg['path']} changed since the run; rescore needs the demos it was trained on")
+    if demos is None:
+        demos_cfg = cfg["demos"]
+        if not os.path.exists(demos_cfg["path"]):
+            raise RescoreError(f"the run's demos {demos_cfg['path']} are gone; rescore needs them (or give --demos)")
+        if file_sha256(demos_cfg["path"]) != demos_cfg["sha256"]:
+            raise RescoreError(f"{demos_cfg['path']} changed since the run; rescore needs the demos it was trained on "
+                               "(or give --demos to score against another set)")
+        demos = demos_cfg["path"]
     repeat = max(int(rows[0]["frame"]) // max(int(rows[0]["step"]), 1), 1)
-    demos = load_demos(demos_cfg["path"], obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
+    try:  # another task's or observation type's demos are refused here, naming both
+        demo_set = load_demos(demos, obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
+    except DemoError as exc:
+        raise RescoreError(str(exc)) from exc
+    setting = cfg.get("setting") or setting_of(cfg["args"]["env_id"], "states")  # an rl run's config has none
 
     def row(label: str, spec: str, returns: np.ndarray, seconds: float | None) -> dict[str, Any]:
         rho, tau = (0.0, 0.0) if np.ptp(returns) == 0 else (float(spearmanr(returns, true)[0]), float(kendalltau(returns, true)[0]))
         return {"label": label, "spec": spec, "returns": returns, "spearman": rho, "kendall": tau, "seconds_per_episode": seconds}
 
-    out_rows = [row("logged", "as trained", logged, None)]
+    out_rows = [row("logged", "as trained", logged, None)] if command == "train" else []
     seed = int(cfg["args"].get("seed", 0))
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
     for v in variants:
         # as otil train builds it; no agent: the encoder preprocessors were refused above
-        rewarder = make_method_rewarder(v.preset, demos, agent=None, setting=cfg.get("setting"), device=device,
+        rewarder = make_method_rewarder(v.preset, demo_set, agent=None, setting=setting, device=device,
                                         seed=seed, overrides=v.overrides)
         if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])
