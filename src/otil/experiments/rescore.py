@@ -182,6 +182,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
                            "(the pixel replay keeps frames, not each episode's observations)")
     if not os.path.exists(ckpt_path):
         raise RescoreError(f"{run_dir} has no {ckpt.CHECKPOINT} (runs write one every --checkpoint-every frames and at the end)")
+    setting = cfg.get("setting") or setting_of(cfg["args"]["env_id"], "states")  # an rl run's config has none
     own = _run_rewarder_variant(cfg)
     variants = list(variants) if variants else ([own] if own else [])
     if not variants:
@@ -194,8 +195,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
                                    "(saved in its checkpoint) can be rescored")
             continue
         try:
-            pre = resolve_config(v.preset, pixels=False, setting=cfg.get("setting") or "states",
-                                 overrides=v.overrides)["preprocessor"]
+            pre = resolve_config(v.preset, pixels=False, setting=setting, overrides=v.overrides)["preprocessor"]
         except RewarderInputError as exc:
             raise RescoreError(f"variant {v.label!r}: {exc}") from exc
         if pre in _UNSUPPORTED_PRE:
@@ -244,7 +244,6 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         demo_set = load_demos(demos, obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
     except DemoError as exc:
         raise RescoreError(str(exc)) from exc
-    setting = cfg.get("setting") or setting_of(cfg["args"]["env_id"], "states")  # an rl run's config has none
 
     def row(label: str, spec: str, returns: np.ndarray, seconds: float | None) -> dict[str, Any]:
         rho, tau = (0.0, 0.0) if np.ptp(returns) == 0 else (float(spearmanr(returns, true)[0]), float(kendalltau(returns, true)[0]))
