@@ -147,7 +147,8 @@ def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
     with pytest.raises(RescoreError, match="made by 'otil rl'.*--demos"):
         rescore(out, frames="0:4000", variants=[parse_variant("otil")], progress=False)
     with pytest.raises(RescoreError, match="holds demos of dmc:walker_walk, but the run is on dmc:cartpole_swingup"):
-        rescore(out, frames="0:4000", variants=[parse_variant("otil")], demos="data/demos/walker_walk.npz", progress=False)
+        rescore(out, frames="0:4000", variants=[parse_variant("otil")], progress=False,
+                demos=os.path.join(os.path.dirname(SHIPPED_DEMOS), "walker_walk.npz"))
     res = rescore(out, frames="0:4000", variants=[parse_variant("otil"), parse_variant("pwil")], demos=SHIPPED_DEMOS,
                   progress=False)
     assert [r["label"] for r in res["rows"]] == ["otil", "pwil"] and res["episodes"] == 4  # no logged row
