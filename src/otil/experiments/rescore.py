@@ -16,7 +16,8 @@ rho near 1 means the reward ranks the episodes as the task does. rho near 0,
 on a window where the true returns still vary, means the reward cannot tell
 them apart; a learning curve that levels off below the expert there is then
 explained by the reward, not by the RL backbone. The logged imitation returns
-(what the agent was trained on, row "logged") come first.
+(what the agent was trained on, row "logged") come first; an ``otil rl`` run, which
+learned from the true reward, has none and is scored against the demos given.
 
 How episodes are scored: in their order, through the rewarder as in training
 (``observe`` the episode, then transform). The rewarders are stateless except
@@ -227,7 +228,6 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     episodes = [stored[i] for i in pick]
     idx = first + pick
     true = np.array([float(rows[i]["true_return"]) for i in idx])
-    logged = np.array([float(rows[i]["imitation_return"] or "nan") for i in idx])  # empty in an rl run's log
     if np.ptp(true) == 0:
         raise RescoreError("every episode in the window has the same true return; there is nothing to rank")
 
@@ -249,7 +249,9 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         rho, tau = (0.0, 0.0) if np.ptp(returns) == 0 else (float(spearmanr(returns, true)[0]), float(kendalltau(returns, true)[0]))
         return {"label": label, "spec": spec, "returns": returns, "spearman": rho, "kendall": tau, "seconds_per_episode": seconds}
 
-    out_rows = [row("logged", "as trained", logged, None)] if command == "train" else []
+    out_rows = []  # an rl run logs no imitation return
+    if command == "train":
+        out_rows.append(row("logged", "as trained", np.array([float(rows[i]["imitation_return"]) for i in idx]), None))
     seed = int(cfg["args"].get("seed", 0))
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
     for v in variants:
