@@ -75,14 +75,16 @@ def _rl(args: argparse.Namespace) -> int:
     from otil.train.run import resume_rl, rl
 
     if args.resume:
-        summary = resume_rl(args.resume, frames=args.frames, progress=not args.no_progress)
+        _check_resume_flags(args)
+        summary = resume_rl(args.resume, frames=args.frames, progress=not args.no_progress, device=args.device)
         args.out, args.env = args.resume, "resumed run"
     elif not (args.env and args.out):
         raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
     else:
         summary = rl(env_id=args.env, obs=args.obs, out=args.out, frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed,
-                     eval_every=args.eval_every, eval_episodes=args.eval_episodes, device=args.device,
-                     progress=not args.no_progress, checkpoint_every=args.checkpoint_every, **_rl_backbone(args, "rl"))
+                     eval_every=args.eval_every, eval_episodes=args.eval_episodes, device=args.device or "cpu",
+                     progress=not args.no_progress, checkpoint_every=args.checkpoint_every, overwrite=args.overwrite,
+                     **_rl_backbone(args, "rl"))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
         return 130
@@ -180,7 +182,8 @@ def _train(args: argparse.Namespace) -> int:
     from otil.train.imitate import imitate, resume_imitate
 
     if args.resume:
-        summary = resume_imitate(args.resume, frames=args.frames, progress=not args.no_progress)
+        _check_resume_flags(args)
+        summary = resume_imitate(args.resume, frames=args.frames, progress=not args.no_progress, device=args.device)
         args.out = args.resume
     else:
         missing = [f"--{k}" for k in ("env", "demos", "out") if not getattr(args, k)]
@@ -194,14 +197,29 @@ def _train(args: argparse.Namespace) -> int:
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
                           frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes,
-                          device=args.device, progress=not args.no_progress, checkpoint_every=args.checkpoint_every,
+                          device=args.device or "cpu", progress=not args.no_progress,
+                          checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
-                          reward_overrides=reward, backbone=args.backbone)
+                          reward_overrides=reward, backbone=args.backbone, overwrite=args.overwrite)
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
     _print_result(summary, args.out)
     return 0
+
+
+#: the flags that may go with --resume: the rest are the run's own settings, kept in its config.json
+RESUME_FLAGS = ("resume", "frames", "no_progress", "device")
+
+
+def _check_resume_flags(args: argparse.Namespace) -> None:
+    """Refuse flags that --resume would ignore (the run keeps the settings it was started with)."""
+    given = [a.option_strings[-1] for a in args.subparser._actions
+             if a.option_strings and a.dest not in (*RESUME_FLAGS, "help") and getattr(args, a.dest, None) != a.default]
+    if given:
+        raise ValueError(f"{', '.join(given)} cannot change a run being resumed: it keeps the settings in "
+                         f"{os.path.join(args.resume, 'config.json')}; with --resume only --frames (train further), "
+                         "--device and --no-progress apply. Drop them, or start a new run with --out")
 
 
 def _print_result(summary: dict, out: str) -> None:
@@ -219,7 +237,8 @@ def _print_result(summary: dict, out: str) -> None:
 def _quickstart(args: argparse.Namespace) -> int:
     from otil.train.quickstart import quickstart
 
-    res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=not args.no_progress)
+    res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=not args.no_progress,
+                     overwrite=args.overwrite)
     if res.get("interrupted"):
         print(f"stopped; continue with: otil train --resume {args.out}")
         return 130
@@ -383,14 +402,17 @@ def build_parser() -> argparse.ArgumentParser:
                          "budget to train further, from the last checkpoint, finished run or not")
     rl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     rl.add_argument("--out", help="run directory")
-    rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
+    rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint (a finished run: "
+                    "nothing changes unless --frames asks for more)")
+    rl.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     rl.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
     _rl_flags(rl)
     rl.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     rl.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
-    rl.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    rl.add_argument("--device", default=None, help="torch device, e.g. cpu (default) or cuda; with --resume: the "
+                    "run's own unless given")
     rl.add_argument("--no-progress", action="store_true", help="no progress bar")
-    rl.set_defaults(func=_rl)
+    rl.set_defaults(func=_rl, subparser=rl)
     ex = sub.add_parser("expert", help="train several seeds on the true reward and keep the best (Section 4.1)",
                         description="One 'otil rl' run per seed under OUT/seed_<s>; OUT/best.json names the seed with "
                         "the best final evaluation return. Rerunning skips finished seeds and resumes an interrupted one.")
@@ -433,14 +455,17 @@ def build_parser() -> argparse.ArgumentParser:
                          "from the last checkpoint, finished run or not")
     tr.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     tr.add_argument("--out", help="run directory")
-    tr.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
+    tr.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint (a finished run: "
+                    "nothing changes unless --frames asks for more)")
+    tr.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
     tr.add_argument("--action-repeat", type=int, default=None,
                     help="frames per agent step (DMC default 2, as the paper); demos recorded at a divisor of it are subsampled")
     tr.add_argument("--video", action="store_true", help="write an mp4 of the first episode of each evaluation")
-    tr.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    tr.add_argument("--device", default=None, help="torch device, e.g. cpu (default) or cuda; with --resume: the "
+                    "run's own unless given")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     ag = tr.add_argument_group("backbone (defaults: the paper's Table 2)")
     ag.add_argument("--backbone", choices=BACKBONE_CHOICES, default=None, help=BACKBONE_HELP)
@@ -452,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     rw = tr.add_argument_group("rewarder overrides (Table 1; default: the method's preset)")
     for flag, (_, typ, help_) in REWARD_FLAGS.items():
         rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)
-    tr.set_defaults(func=_train)
+    tr.set_defaults(func=_train, subparser=tr)
     qs = sub.add_parser("quickstart", help="the main job: imitate the shipped cartpole_swingup demos on CPU (about 3 min)",
                         description="Train otil from observations only on dmc:cartpole_swingup with the shipped "
                         "demonstrations and CPU-sized settings, then print the agent's true return next to the "
@@ -461,6 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     qs.add_argument("--frames", type=int, default=None, help="frames (default: the quickstart budget)")
     qs.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     qs.add_argument("--no-progress", action="store_true", help="no progress bar")
+    qs.add_argument("--overwrite", action="store_true", help="start over (by default a quickstart run already in "
+                    "--out is continued, or shown again if it finished)")
     qs.set_defaults(func=_quickstart)
     ev = sub.add_parser("eval", help="score a saved agent on the true return (and write a video)",
                         description="Roll out the deterministic policy of a finished run on the true return.")

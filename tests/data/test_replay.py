@@ -70,6 +70,7 @@ def test_pixel_replay_checkpoints_only_its_used_part_and_resumes_exactly(episode
     import torch
 
     from otil.data import PixelReplayBuffer
+    from otil.train import checkpoint as ckpt
 
     rng = np.random.default_rng(0)
     make = lambda: PixelReplayBuffer(capacity=40, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)  # noqa: E731
@@ -77,8 +78,8 @@ def test_pixel_replay_checkpoints_only_its_used_part_and_resumes_exactly(episode
     for _ in range(episodes):
         rb.add_episode(**_pixel_episode(rng, 7))
     buf = io.BytesIO()
-    torch.save(rb.state_dict(), buf)
-    state = torch.load(io.BytesIO(buf.getvalue()), weights_only=False)
+    torch.save(ckpt.to_safe(rb.state_dict()), buf)  # as checkpoints are written and read (weights_only)
+    state = ckpt.from_safe(torch.load(io.BytesIO(buf.getvalue()), weights_only=True))
     assert len(state["frames"]) == min(8 * episodes, rb.frame_cap) and len(state["action"]) == min(7 * episodes, 40)
     if episodes == 2:  # 16 frames of 62 saved, not the whole ring
         assert len(buf.getvalue()) < rb.frames.nbytes / 2
@@ -122,6 +123,7 @@ def test_a_wrapped_or_too_large_checkpoint_is_refused_with_the_reason():
 
 def test_pixel_replay_grows_on_resume_as_if_built_larger():
     from otil.data import PixelReplayBuffer
+    from otil.train import checkpoint as ckpt
 
     rng = np.random.default_rng(0)
     make = lambda c: PixelReplayBuffer(capacity=c, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)  # noqa: E731

@@ -153,7 +153,9 @@ def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
                   progress=False)
     assert [r["label"] for r in res["rows"]] == ["otil", "pwil"] and res["episodes"] == 4  # no logged row
     # the episodes rescored are the logged ones: the replay's rewards, summed per episode, are the log's true returns
-    replay = torch.load(os.path.join(out, "checkpoint.pt"), weights_only=False)["replay"]
+    from otil.train import checkpoint as ckpt
+
+    replay = ckpt.load(os.path.join(out, "checkpoint.pt"))["replay"]
     sums = np.add.reduceat(np.asarray(replay["reward"])[: int(replay["size"])], [0, 500, 1000, 1500])
     np.testing.assert_allclose(res["true"], sums, rtol=1e-5)
     for row in res["rows"]:

@@ -63,6 +63,8 @@ def test_killed_run_resumes_with_the_same_frame_sequence_and_returns(tmp_path, r
     ev = EventAccumulator(os.path.join(run, "tb"))
     ev.Reload()  # events written after the checkpoint were purged on resume
     assert [e.step for e in ev.Scalars("eval/return")] == [int(r["frame"]) for r in rows(os.path.join(ref, "eval.csv"))]
+    # the episode that ended at the checkpoint's frame survives the purge: TensorBoard and the CSV agree
+    assert [e.step for e in ev.Scalars("train/true_return")] == [int(r["frame"]) for r in rows(os.path.join(run, "train.csv"))]
 
 
 def test_resume_without_checkpoint_says_so(tmp_path):

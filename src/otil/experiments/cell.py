@@ -27,7 +27,8 @@ def main(argv: list[str]) -> int:
             params = json.load(f)
         resume = os.path.exists(os.path.join(run_dir, CHECKPOINT))
         print(f"otil cell: {'resuming' if resume else 'starting'} {run_dir}", flush=True)
-        summary = imitate(out=run_dir, progress=False, resume=resume, **params)
+        # the sweep owns its cell directories: a cell with no checkpoint (a failed attempt) starts over
+        summary = imitate(out=run_dir, progress=False, resume=resume, overwrite=not resume, **params)
     except KeyboardInterrupt:  # stopped before the loop's own handler was installed
         return 130
     except BaseException:  # noqa: BLE001 - every failure is the cell's, recorded for the sweep

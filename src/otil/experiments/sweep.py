@@ -43,7 +43,6 @@ import hashlib
 import itertools
 import json
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -51,13 +50,9 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
-try:
-    import fcntl
-except ImportError:  # Windows: no flock; sweeps there go unlocked
-    fcntl = None  # type: ignore[assignment]
-
 from otil import __version__
 from otil.envs import OBS_KINDS, PREFIXES
+from otil.lockfile import Busy, exclusive
 from otil.rewards import OVERRIDES, PRESETS, preset_defaults, resolve_config
 from otil.rewards.errors import RewarderInputError
 
@@ -294,41 +289,22 @@ def load_manifest(out: str) -> dict[str, Any]:
     return m
 
 
-_held: dict[str, int] = {}  # lock path -> how many nested ``locked`` blocks of this process hold it
-
-
 @contextlib.contextmanager
 def locked(out: str) -> Iterator[None]:
     """Hold the sweep at ``out`` for this process (re-entrant); another process that holds it: ``SweepError``.
 
-    ``flock`` on ``out/sweep.lock``, released when the block ends or the process dies; the file
-    names the holder (pid, host, start time) for the refusal's message. On Linux an NFS mount
-    carries ``flock`` as a byte-range lock, so drivers on two cluster nodes exclude each other too.
+    An ``flock`` on ``out/sweep.lock`` (:func:`otil.lockfile.exclusive`), released when the block ends
+    or the process dies; the file names the holder for the refusal's message.
     """
-    path = os.path.join(os.path.abspath(out), LOCK)
-    fd = None
-    if fcntl is not None and path not in _held:
-        os.makedirs(out, exist_ok=True)
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
-            os.close(fd)
-            raise SweepError(f"{out} is in use by another otil sweep ({holder}); see its progress with: otil report "
-                             f"{out}; wait for it to finish, or stop it (Ctrl-C, or kill -INT PID) and continue "
-                             f"with: otil sweep --resume {out}") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"pid {os.getpid()} on {platform.node()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode())
-    _held[path] = _held.get(path, 0) + 1
+    stack = contextlib.ExitStack()
     try:
+        stack.enter_context(exclusive(os.path.join(out, LOCK)))
+    except Busy as busy:
+        raise SweepError(f"{out} is in use by another otil sweep ({busy.holder}); see its progress with: otil report "
+                         f"{out}; wait for it to finish, or stop it (Ctrl-C, or kill -INT PID) and continue "
+                         f"with: otil sweep --resume {out}") from None
+    with stack:
         yield
-    finally:
-        _held[path] -= 1
-        if not _held[path]:
-            del _held[path]
-        if fd is not None:
-            os.close(fd)  # closing the descriptor releases the flock
 
 
 def save_manifest(out: str, manifest: dict[str, Any]) -> None:

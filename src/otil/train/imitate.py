@@ -31,8 +31,9 @@ from otil.data.demos import DemoError, DemoSet, file_sha256
 from otil.rewards import OVERRIDES, PRESETS, make_rewarder
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
-from otil.train.loop import LoopConfig, train
-from otil.train.run import build, record_budget, resume_args
+from otil.train.loop import LoopConfig, train, write_summary
+from otil.train.rundir import claim, prepare_new
+from otil.train.run import build, record_budget, resume_args, save_agent
 
 METHODS = (*PRESETS, "dac")
 
@@ -145,6 +146,7 @@ def imitate(
     reward_overrides: dict[str, Any] | None = None,
     backbone: str | None = None,
     resume: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
@@ -157,7 +159,9 @@ def imitate(
     training starts. ``env_kwargs`` go to :func:`otil.envs.make`. The run
     directory gets ``config.json`` (resolved config, otil version, demo
     identity), logs, checkpoints, ``agent.pt`` and ``summary.json`` (with the
-    expert's return and the normalised score).
+    expert's return and the normalised score). A directory that already holds
+    a run is refused unless ``resume`` (a finished run: nothing changes) or
+    ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it.
     """
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
@@ -180,7 +184,6 @@ def imitate(
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every, video=video)
     expert_return = float(demo_set.returns.mean())
-    os.makedirs(out, exist_ok=True)
     args = {"env_id": env_id, "demos": demos, "method": method, "obs": obs, "frames": frames, "seed": seed,
             "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "video": video, "action_repeat": action_repeat,
@@ -189,31 +192,33 @@ def imitate(
     rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
     identity = demo_identity(demos, demo_set)
     config_path = os.path.join(out, "config.json")
-    if resume and os.path.exists(config_path):
-        with open(config_path) as f:
-            if json.load(f)["demos"]["sha256"] != identity["sha256"]:
-                raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
-    else:
-        with open(config_path, "w") as f:
-            json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method, "obs": obs,
-                       "setting": setting, "agent": name, "agent_config": asdict(agent_config), "rewarder": rconf,
-                       "loop": asdict(loop), "demos": identity}, f, indent=2)
-    summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
-                    reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume,
-                    on_resume=lambda: record_budget(out, frames))
-    summary["expert_return"] = expert_return
-    if summary.get("final_eval_return") is not None:
-        summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
-    if not summary.get("interrupted"):
-        torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
+    with claim(out):
+        if resume and os.path.exists(config_path):
+            with open(config_path) as f:
+                if json.load(f)["demos"]["sha256"] != identity["sha256"]:
+                    raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
+        else:
+            if not resume:
+                prepare_new(out, overwrite=overwrite, command="train")
+            with open(config_path, "w") as f:
+                json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method,
+                           "obs": obs, "setting": setting, "agent": name, "agent_config": asdict(agent_config),
+                           "rewarder": rconf, "loop": asdict(loop), "demos": identity}, f, indent=2)
+        summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
+                        reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume,
+                        on_resume=lambda: record_budget(out, frames))
+        summary["expert_return"] = expert_return
+        if summary.get("final_eval_return") is not None:
+            summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None
+        write_summary(out, {k: v for k, v in summary.items() if k != "already_finished"})
+        save_agent(agent, out, summary)
     return summary
 
 
-def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
+def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
+                   ) -> dict[str, Any]:
     """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with.
 
     ``frames``: a new budget, at least the frames already run; the run goes on from its last checkpoint, finished or not.
     """
-    return imitate(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "train", frames))
+    return imitate(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "train", frames, device))

@@ -25,6 +25,7 @@ put it into checkpoints.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -163,10 +164,8 @@ def train(
         if config.frames // repeat < counters["step"]:
             raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has already run; "
                              f"give --frames {reached} or more")
-        if counters.get("done"):
-            if config.frames // repeat == counters["step"]:
-                with open(os.path.join(out, "summary.json")) as f:
-                    return json.load(f)  # finished already: nothing to continue
+        finished = bool(counters.get("done")) and config.frames // repeat == counters["step"]
+        if counters.get("done") and not finished:
             counters["done"] = False  # a finished run extended to a larger budget
             while counters["next_eval"] <= reached:  # its final evaluation stands for the one due at this frame
                 counters["next_eval"] += config.eval_every
@@ -177,6 +176,8 @@ def train(
         ckpt.set_global_rng_state(state["rng"])
         ckpt.set_env_rng_state(env, state["env_rng"])
         ckpt.set_env_rng_state(eval_env, state["eval_env_rng"])
+        if finished:  # nothing to train; the agent above is the final one (a run killed before its summary ends here)
+            return _finished_summary(out, counters, repeat)
         if on_resume is not None:
             on_resume()
         ckpt.truncate_csv(eval_path, counters["eval_rows"])
@@ -189,8 +190,9 @@ def train(
         obs, _ = env.reset(seed=config.seed)
         eval_env.reset(seed=config.seed + 10_000)
     eval_log = CSVLog(eval_path, ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
-    # TensorBoard, x axis = frames; after a resume, events past the checkpoint are purged
-    tb = SummaryWriter(os.path.join(out, "tb"), purge_step=counters["step"] * repeat if resume else None)
+    # TensorBoard, x axis = frames; after a resume, events past the checkpoint's frame are purged (the episode
+    # that ended at that frame, and an evaluation due there, were logged before the checkpoint and stay)
+    tb = SummaryWriter(os.path.join(out, "tb"), purge_step=counters["step"] * repeat + 1 if resume else None)
     train_log = CSVLog(train_path, ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
     total_steps = config.frames // repeat
     step, episode = counters["step"], counters["episode"]
@@ -283,6 +285,10 @@ def train(
                 tb.add_scalar(f"agent/{k}", v, step * repeat)
             episode += 1
             ep = {k: [] for k in ep}
+            if step < total_steps and step * repeat >= counters["next_eval"]:  # due now: before a checkpoint here
+                last_eval = run_eval()
+                log_eval(last_eval)
+                counters["next_eval"] += config.eval_every
             if stop["signal"] is not None or step * repeat >= counters["next_ckpt"]:
                 while counters["next_ckpt"] <= step * repeat:
                     counters["next_ckpt"] += config.checkpoint_every
@@ -294,7 +300,7 @@ def train(
         interrupted = stop["signal"] is not None
         final = None
         if not interrupted:
-            final = run_eval()
+            final = last_eval = run_eval()
             log_eval(final)
             counters["done"] = True
             save()
@@ -309,6 +315,32 @@ def train(
     summary = {"final_eval_return": final, "frames": step * repeat, "episodes": episode, "wall_time": wall,
                "fps": step * repeat / max(wall, 1e-9), "interrupted": interrupted, "last_metrics": metrics,
                "time_split": time_split(times, wall)}
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
+    write_summary(out, summary)
     return summary
+
+
+def write_summary(out: str, summary: dict[str, Any]) -> None:
+    """``<out>/summary.json``, atomically (a reader never sees a torn file)."""
+    path = os.path.join(out, "summary.json")
+    with open(path + ".tmp", "w") as f:
+        json.dump(summary, f, indent=2)
+    os.replace(path + ".tmp", path)
+
+
+def _finished_summary(out: str, counters: dict[str, Any], repeat: int) -> dict[str, Any]:
+    """The summary of a run whose final checkpoint is written: its summary.json, or rebuilt from the checkpoint.
+
+    ``already_finished`` tells the caller that nothing was trained (its agent.pt stands, if it has one).
+    """
+    path = os.path.join(out, "summary.json")
+    summary = None
+    if os.path.exists(path):
+        with open(path) as f, contextlib.suppress(ValueError):
+            summary = json.load(f)
+    if not summary or summary.get("interrupted") or summary.get("final_eval_return") is None:
+        frames, wall = counters["step"] * repeat, counters["wall"]
+        summary = {"final_eval_return": counters["last_eval"], "frames": frames, "episodes": counters["episode"],
+                   "wall_time": wall, "fps": frames / max(wall, 1e-9), "interrupted": False, "last_metrics": {},
+                   "time_split": time_split(counters["times"], wall)}
+        write_summary(out, summary)
+    return {**summary, "already_finished": True}

@@ -22,7 +22,8 @@ import os
 from typing import Any
 
 from otil.experiments.report import find_runs, plot_curves
-from otil.train.imitate import imitate
+from otil.train.checkpoint import CHECKPOINT
+from otil.train.imitate import imitate, resume_imitate
 
 QUICKSTART_ENV = "dmc:cartpole_swingup"
 QUICKSTART_FRAMES = 100_000
@@ -33,14 +34,25 @@ SHIPPED_DEMOS = os.path.join(_REPO, "data", "demos", "cartpole_swingup.npz")
 
 
 def quickstart(*, out: str = "runs/quickstart", frames: int | None = None, seed: int = 0, progress: bool = True,
-               demos: str | None = None) -> dict[str, Any]:
-    """Run the quickstart imitation job; returns the run summary plus ``plot`` (the learning-curve PNG)."""
+               demos: str | None = None, overwrite: bool = False) -> dict[str, Any]:
+    """Run the quickstart imitation job; returns the run summary plus ``plot`` (the learning-curve PNG).
+
+    A quickstart run already in ``out`` (it has a checkpoint) is continued, or shown again if it finished;
+    ``overwrite`` starts it over.
+    """
     demos = demos or SHIPPED_DEMOS
     if not os.path.exists(demos):
         raise FileNotFoundError(f"the shipped demonstrations are not at {demos}; run from a clone of the otil "
                                 "repository (pip install -e .), or remake them with 'make demos'")
-    frames = frames or QUICKSTART_FRAMES
-    summary = imitate(env_id=QUICKSTART_ENV, demos=demos, out=out, method="otil", frames=frames, seed=seed,
+    frames = QUICKSTART_FRAMES if frames is None else frames
+    if frames < 1000:
+        raise ValueError(f"--frames must be at least 1000 (one cartpole_swingup episode), got {frames}")
+    if not overwrite and os.path.exists(os.path.join(out, CHECKPOINT)):
+        summary = resume_imitate(out, frames=frames, progress=progress)
+        summary["plot"] = plot_curves(find_runs([out]), os.path.join(out, "learning_curve.png"),
+                                      title="otil quickstart: imitation from observations only")
+        return summary
+    summary = imitate(overwrite=overwrite, env_id=QUICKSTART_ENV, demos=demos, out=out, method="otil", frames=frames, seed=seed,
                       eval_every=max(frames // 12, 1000), eval_episodes=5, checkpoint_every=frames // 2,
                       action_repeat=QUICKSTART_ACTION_REPEAT, progress=progress, agent_overrides=dict(QUICKSTART_AGENT))
     summary["plot"] = plot_curves(find_runs([out]), os.path.join(out, "learning_curve.png"),

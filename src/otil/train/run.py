@@ -14,7 +14,9 @@ from otil import __version__
 from otil.agents import DQN, SAC, DQNConfig, DrQv2, DrQv2Config, SACConfig
 from otil.data import PixelReplayBuffer, ReplayBuffer
 from otil.envs import make
+from otil.train import checkpoint as ckpt
 from otil.train.loop import LoopConfig, train
+from otil.train.rundir import claim, prepare_new
 
 
 def _agent_config(cls: type, overrides: dict[str, Any]) -> Any:
@@ -110,11 +112,14 @@ def rl(
     env_kwargs: dict[str, Any] | None = None,
     agent_overrides: dict[str, Any] | None = None,
     backbone: str | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
     SAC (or ``backbone="ddpg"``) from states, DrQ-v2 from pixels, DQN on Atari (see :func:`build`).
-    ``resume=True`` continues the run in ``out`` from its last checkpoint.
+    ``resume=True`` continues the run in ``out`` from its last checkpoint (a finished run: nothing
+    changes). A directory that already holds a run is refused unless ``resume`` or ``overwrite``
+    (:mod:`otil.train.rundir`); one process at a time writes it.
     """
     np.random.seed(seed)
     torch.manual_seed(seed)
@@ -124,20 +129,29 @@ def rl(
                                                        backbone=backbone)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every)
-    os.makedirs(out, exist_ok=True)
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
             "agent_overrides": dict(agent_overrides or {}), "backbone": backbone}
-    if not resume:
-        with open(os.path.join(out, "config.json"), "w") as f:
-            json.dump({"otil_version": __version__, "command": "rl", "args": args, "obs": env.obs_kind if hasattr(env, "obs_kind") else obs,
-                       "agent": name, "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
-    summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out, progress=progress,
-                    resume=resume, on_resume=lambda: record_budget(out, frames))
-    if not summary.get("interrupted"):
-        torch.save(agent.state_dict(), os.path.join(out, "agent.pt"))
+    with claim(out):
+        if not resume:
+            prepare_new(out, overwrite=overwrite, command="rl")
+            with open(os.path.join(out, "config.json"), "w") as f:
+                json.dump({"otil_version": __version__, "command": "rl", "args": args,
+                           "obs": env.obs_kind if hasattr(env, "obs_kind") else obs, "agent": name,
+                           "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
+        summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
+                        progress=progress, resume=resume, on_resume=lambda: record_budget(out, frames))
+        save_agent(agent, out, summary)
     return summary
+
+
+def save_agent(agent: Any, out: str, summary: dict[str, Any]) -> None:
+    """``<out>/agent.pt`` of a run that finished (atomic); a run resumed after it finished keeps its own."""
+    path = os.path.join(out, "agent.pt")
+    if summary.get("interrupted") or (summary.get("already_finished") and os.path.exists(path)):
+        return
+    ckpt.save_atomic(agent.state_dict(), path)
 
 
 def run_args(run_dir: str, command: str) -> dict[str, Any]:
@@ -152,10 +166,10 @@ def run_args(run_dir: str, command: str) -> dict[str, Any]:
     return cfg["args"]
 
 
-def resume_args(run_dir: str, command: str, frames: int | None = None) -> dict[str, Any]:
-    """:func:`run_args`, with the frame budget replaced by ``frames`` when given."""
+def resume_args(run_dir: str, command: str, frames: int | None = None, device: str | None = None) -> dict[str, Any]:
+    """:func:`run_args`, with the frame budget and the torch device replaced by ``frames`` / ``device`` when given."""
     args = run_args(run_dir, command)
-    return args if frames is None else {**args, "frames": frames}
+    return {**args, **({} if frames is None else {"frames": frames}), **({} if device is None else {"device": device})}
 
 
 def record_budget(run_dir: str, frames: int) -> None:
@@ -170,13 +184,14 @@ def record_budget(run_dir: str, frames: int) -> None:
             json.dump(cfg, f, indent=2)
 
 
-def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True) -> dict[str, Any]:
+def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
+              ) -> dict[str, Any]:
     """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with.
 
     ``frames``: a new budget (e.g. to train an expert further), at least the
     frames already run; the run goes on from its last checkpoint, finished or not.
     """
-    return rl(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "rl", frames))
+    return rl(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "rl", frames, device))
 
 
 def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:
@@ -199,7 +214,7 @@ def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, 
     _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
                                    seed=seed, device=device, agent_overrides=cfg["agent_config"],
                                    env_kwargs=run_env_kwargs(args), backbone=cfg.get("agent"))
-    agent.load_state_dict(torch.load(os.path.join(run_dir, "agent.pt"), map_location=device, weights_only=False))
+    agent.load_state_dict(ckpt.load(os.path.join(run_dir, "agent.pt"), map_location=device))
     return agent, env, cfg
 
 

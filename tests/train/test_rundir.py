@@ -1,0 +1,139 @@
+"""A run directory is the user's: no silent restart, no code from its files, one writer, resume completes."""
+
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from otil.cli import main
+from otil.train import checkpoint as ckpt
+from otil.train.rundir import RunDirError
+from otil.train.run import evaluate_run, load_run, resume_rl, rl
+
+KW = dict(env_id="dmc:cartpole_swingup", frames=2000, hidden_dim=32, seed_frames=1000, eval_every=1000,
+          eval_episodes=1, checkpoint_every=1000, progress=False)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("runs") / "done")
+    rl(out=out, seed=0, **KW)
+    return out
+
+
+@pytest.fixture
+def run(finished, tmp_path):
+    out = str(tmp_path / "run")
+    shutil.copytree(finished, out)
+    return out
+
+
+class _Payload:
+    """Unpickling this calls ``open(path, 'w')``: what a crafted file could do."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_crafted_agent_or_checkpoint_runs_no_code(run, tmp_path):
+    marker = tmp_path / "pwned"
+    for name in ("agent.pt", "checkpoint.pt"):
+        torch.save({"x": _Payload(str(marker))}, os.path.join(run, name))
+        with pytest.raises(ckpt.CheckpointError, match="not opened"):
+            ckpt.load(os.path.join(run, name))
+    with pytest.raises(ckpt.CheckpointError):
+        load_run(run)
+    with pytest.raises(ckpt.CheckpointError):
+        resume_rl(run, frames=3000, progress=False)
+    assert not marker.exists()
+    assert main(["eval", "--run", run, "--episodes", "1"]) == 2 and not marker.exists()
+
+
+def test_checkpoint_round_trips_numpy_state_through_weights_only(finished):
+    import numpy as np
+
+    state = ckpt.load(os.path.join(finished, ckpt.CHECKPOINT))
+    assert isinstance(state["replay"]["obs"], np.ndarray) and state["replay"]["obs"].dtype == np.float32
+    assert isinstance(state["rng"]["numpy"][1], np.ndarray)  # np.random's MT19937 key
+    assert state["counters"]["done"] is True
+
+
+def test_new_run_refuses_a_directory_holding_a_run(run):
+    before = open(os.path.join(run, "eval.csv")).read()
+    with pytest.raises(RunDirError, match="--resume"):
+        rl(out=run, seed=1, **KW)
+    assert open(os.path.join(run, "eval.csv")).read() == before  # nothing touched
+    assert main(["rl", "--env", "dmc:cartpole_swingup", "--out", run, "--frames", "1000", "--no-progress"]) == 2
+
+
+def test_overwrite_starts_over_with_one_event_file(run):
+    open(os.path.join(run, "notes.txt"), "w").write("mine")
+    rl(out=run, seed=1, overwrite=True, **KW)
+    assert len(os.listdir(os.path.join(run, "tb"))) == 1
+    assert open(os.path.join(run, "notes.txt")).read() == "mine"  # not a run file: left alone
+    assert json.load(open(os.path.join(run, "config.json")))["args"]["seed"] == 1
+
+
+def test_resuming_a_finished_run_changes_nothing(run):
+    files = {n: open(os.path.join(run, n), "rb").read() for n in ("agent.pt", "eval.csv", "train.csv", "summary.json")}
+    score = evaluate_run(run, episodes=1)["mean_return"]
+    summary = resume_rl(run, progress=False)
+    assert summary["final_eval_return"] == json.loads(files["summary.json"])["final_eval_return"]
+    for n, data in files.items():
+        assert open(os.path.join(run, n), "rb").read() == data, n
+    assert evaluate_run(run, episodes=1)["mean_return"] == score
+
+
+def test_run_killed_after_its_final_checkpoint_is_completed_by_resume(run, finished):
+    os.remove(os.path.join(run, "summary.json"))
+    os.remove(os.path.join(run, "agent.pt"))
+    summary = resume_rl(run, progress=False)
+    want = json.load(open(os.path.join(finished, "summary.json")))
+    assert summary["final_eval_return"] == want["final_eval_return"] and summary["frames"] == want["frames"]
+    assert json.load(open(os.path.join(run, "summary.json")))["final_eval_return"] == want["final_eval_return"]
+    got, ref = ckpt.load(os.path.join(run, "agent.pt")), ckpt.load(os.path.join(finished, "agent.pt"))
+    assert all(torch.equal(got["actor"][k], ref["actor"][k]) for k in ref["actor"])
+
+
+def test_a_second_process_is_refused(run):
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from otil.train.rundir import claim\n"
+        f"with claim({run!r}):\n    print('held', flush=True); time.sleep(60)")], stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout.readline().strip() == b"held"
+        with pytest.raises(RunDirError, match=f"pid {holder.pid}"):
+            resume_rl(run, frames=3000, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    time.sleep(0.1)
+    resume_rl(run, frames=3000, progress=False)  # the lock died with its holder
+
+
+def test_flags_given_with_resume_are_refused(run, capsys):
+    assert main(["rl", "--resume", run, "--env", "dmc:walker_walk", "--seed", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--env" in err and "--seed" in err and "config.json" in err
+
+
+def test_a_full_disk_leaves_the_old_checkpoint_and_no_temp_file(tmp_path, monkeypatch):
+    path = str(tmp_path / "c.pt")
+    ckpt.save_atomic({"a": 1}, path)
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full)
+    with pytest.raises(ckpt.CheckpointError, match="No space left"):
+        ckpt.save_atomic({"a": 2}, path)
+    monkeypatch.undo()
+    assert ckpt.load(path) == {"a": 1} and os.listdir(tmp_path) == ["c.pt"]
