@@ -1,7 +1,10 @@
 """Importers from ROT, Minari and imitation, each on a small file the test writes in the foreign format."""
 
 import os
+import contextlib
 import pickle
+import sys
+import types
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,8 +121,8 @@ def test_imitation_trajectories_from_memory_and_from_a_pickle(tmp_path, capsys):
     s = load_demos(out)
     assert len(s) == 3 and s.returns.tolist() == [7.0] * 3
     np.testing.assert_allclose(s.observations[2], trajs[2].obs, rtol=1e-6)
-    with open(tmp_path / "final.pkl", "wb") as f:
-        pickle.dump(trajs, f)
+    with open(tmp_path / "final.pkl", "wb") as f, _as_imitation_class(Trajectory):
+        pickle.dump(trajs, f)  # names imitation.data.types.Trajectory, as imitation's own pickles do
     assert main(["import", "imitation", "--file", str(tmp_path / "final.pkl"), "--env", "gym:Pendulum-v1",
                  "--out", str(tmp_path / "e.npz")]) == 0
     assert load_demos(str(tmp_path / "e.npz")).returns.tolist() == [7.0] * 3
@@ -131,3 +134,47 @@ def test_imitation_trajectories_from_memory_and_from_a_pickle(tmp_path, capsys):
     os.makedirs(tmp_path / "saved")
     with pytest.raises(DemoError, match="needs the imitation package"):
         import_imitation(str(tmp_path / "saved"), env_id="gym:Pendulum-v1", out=out)
+
+
+@contextlib.contextmanager
+def _as_imitation_class(cls):
+    """Pickle ``cls`` under imitation's name (the package is not installed here; loading gets a plain record)."""
+    saved = (cls.__module__, cls.__qualname__)
+    mods = {name: types.ModuleType(name) for name in ("imitation", "imitation.data", "imitation.data.types")}
+    mods["imitation.data.types"].Trajectory = cls
+    cls.__module__, cls.__qualname__ = "imitation.data.types", "Trajectory"
+    sys.modules.update(mods)
+    try:
+        yield
+    finally:
+        cls.__module__, cls.__qualname__ = saved
+        for name in mods:
+            del sys.modules[name]
+
+
+class _Payload:
+    """Unpickling this calls ``open(path, 'w')``: what a crafted file could do."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+@pytest.mark.parametrize("protocol", [2, 5])
+def test_crafted_pickles_run_no_code_and_plain_ones_load(tmp_path, protocol):
+    marker = str(tmp_path / "pwned")
+    for fn in (import_rot, import_imitation):
+        path = tmp_path / f"bad_{fn.__name__}.pkl"
+        with open(path, "wb") as f:
+            pickle.dump([_Payload(marker), np.zeros((2, 3)), np.zeros((2, 3, 1)), np.zeros((2, 3))], f, protocol=protocol)
+        with pytest.raises(DemoError, match=r"refusing to unpickle (io|builtins)\.open"):
+            fn(str(path), env_id="dmc:cartpole_swingup", out=str(tmp_path / "x.npz"))
+        assert not os.path.exists(marker)
+    rot = tmp_path / "rot.pkl"
+    rng = np.random.default_rng(0)
+    with open(rot, "wb") as f:
+        pickle.dump([None, rng.normal(size=(2, 6, 5)).astype(np.float32), rng.normal(size=(2, 6, 1)),
+                     rng.normal(size=(2, 6))], f, protocol=protocol)
+    assert import_rot(str(rot), env_id="dmc:cartpole_swingup", out=str(tmp_path / "r.npz"))["num_demos"] == 2

@@ -23,17 +23,18 @@
   installed; it pins gymnasium 0.29, so usually in another environment).
 
 Every importer validates what it reads and names what is wrong, then writes
-through ``save_demos``, which validates again.
+through ``save_demos``, which validates again. Pickles are read with
+:mod:`otil.data.safe_pickle`, which refuses anything but plain data.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 from typing import Any
 
 import numpy as np
 
+from otil.data import safe_pickle
 from otil.data.demos import DemoError, load_demos, save_demos
 
 
@@ -52,14 +53,15 @@ def import_rot(path: str, *, env_id: str, out: str, frame_channels: int | None =
     """Convert ROT's ``expert_demos.pkl`` at ``path`` for environment ``env_id`` into the otil demo set ``out``.
 
     ``frame_channels``: channels of one frame in ROT's pixel stacks (default 3 for DMC, 1 for Atari).
-    Only open pickles you trust: unpickling runs code. Returns what was written and what was dropped.
+    The pickle is read with :mod:`otil.data.safe_pickle` (plain data only; anything else is refused).
+    Returns what was written and what was dropped.
     """
     if ":" not in env_id:
         raise DemoError(f"env_id must look like dmc:cartpole_swingup or atari:Pong, got {env_id!r}")
     try:
         with open(path, "rb") as f:
-            data = pickle.load(f)
-    except FileNotFoundError:
+            data = safe_pickle.load(f)
+    except (FileNotFoundError, safe_pickle.UnsafePickleError):
         raise
     except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
         raise DemoError(f"{path} is not a readable pickle: {exc}") from exc
@@ -230,8 +232,8 @@ def import_imitation(source: Any, *, env_id: str, out: str) -> dict[str, Any]:
         else:
             try:
                 with open(source, "rb") as f:
-                    source = pickle.load(f)
-            except FileNotFoundError:
+                    source = safe_pickle.load(f)
+            except (FileNotFoundError, safe_pickle.UnsafePickleError):
                 raise
             except Exception as exc:  # noqa: BLE001
                 raise DemoError(f"{name} is not a readable pickle of trajectories: {exc}") from exc
