@@ -142,6 +142,41 @@ def test_pixel_cells_need_demos_with_pixels(tmp_path):
         sw.normalize({"env_id": ENV, "obs": "pixels"}, defaults={"frames": 1000}, demos=path)
 
 
+def test_every_cell_of_every_suite_plans_against_demos_with_the_kinds_it_needs(tmp_path):
+    import numpy as np
+
+    from otil.data import save_demos
+
+    atari = str(tmp_path / "atari.npz")
+    save_demos(atari, env_id="atari:Pong", states=None, actions=[np.zeros(4, np.int64)], rewards=[np.ones(4)],
+               pixels=[np.zeros((5, 1, 84, 84), np.uint8)], action_space={"kind": "discrete", "n": 6})
+    for name, suite in SUITES.items():  # the shipped cartpole set has states and frames
+        demos = {t: atari if t.startswith("atari:") else SHIPPED_DEMOS for t in suite.tasks}
+        res = sw.sweep(str(tmp_path / name), suites=[name], seeds=1, demos=demos, dry_run=True, progress=False)
+        assert len(res["planned"]) >= len(suite.tasks), name
+
+
+def test_long_ablation_ids_are_bounded_and_stay_unique(tmp_path):
+    over = {"preprocessor": "expert_standardize", "cost": "sqeuclidean", "solver": "soft_dtw", "squash": "exp",
+            "aggregate": "argmax", "beta": 7.5, "eps": 0.05, "num_demos": 7, "update_every": 3, "max_iter": 500,
+            "tol": 1e-5, "scale": 12.5}
+    agent = {"hidden_dim": 512, "lr": 3e-4, "batch_size": 512, "seed_frames": 4000, "tau": 0.005,
+             "update_every": 2, "std_schedule_frames": 500000}
+    ids = {sw.cell_id(sw.normalize({"env_id": "dmc:quadruped_run", "method": "otil", "reward_overrides": over,
+                                    "agent_overrides": {**agent, "nstep": n}, "action_repeat": 4},
+                                   defaults={"frames": 1000}, demos=SHIPPED_DEMOS)) for n in (1, 2)}
+    assert len(ids) == 2 and all(len(i) <= sw.MAX_ID for i in ids)
+    os.makedirs(tmp_path / "cells" / next(iter(ids)) / "tb")  # a directory name the filesystem takes
+
+
+def test_an_env_id_cannot_point_the_default_demos_outside_data_demos(tmp_path):
+    for env in ("dmc:../../etc/x", "gym:../x", "dmc:.hidden"):
+        with pytest.raises(sw.SweepError, match="--demos"):
+            sw.normalize({"env_id": env}, defaults={"frames": 1000}, demos=None)
+    cid = sw.cell_id(sw.normalize({"env_id": "gym:a/../../b"}, defaults={"frames": 1000}, demos=SHIPPED_DEMOS))
+    assert "/" not in cid and os.path.dirname(os.path.join("cells", cid)) == "cells"
+
+
 def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path, capsys):
     out = str(tmp_path / "s")
     # agent.bogus passes the sweep's checks (any backbone setting is allowed by name) and fails in the run;

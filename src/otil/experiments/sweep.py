@@ -173,6 +173,10 @@ def _sha256(path: str) -> str:
 def resolve_demos(env_id: str, demos: str | dict[str, str] | None) -> str:
     """The demo file of ``env_id``: a file, ``DIR/<task>.npz``, ``{env_id: file}``, or the shipped ``data/demos``."""
     task = env_id.split(":", 1)[-1]
+    if not demos or (isinstance(demos, dict) and env_id not in demos) or (isinstance(demos, str) and os.path.isdir(demos)):
+        if not task or task.startswith(".") or "/" in task or os.sep in task:
+            raise SweepError(f"environment id {env_id!r} does not name a demo file under a directory "
+                             f"(no path separators or leading dots); pass its demos with --demos {env_id}=FILE")
     if isinstance(demos, dict):
         path = demos.get(env_id) or os.path.join(DEMO_DIR, f"{task}.npz")
     elif demos and os.path.isdir(demos):
@@ -237,9 +241,11 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
     if p["obs"] == "pixels":
         import numpy as np
 
-        with np.load(p["demos"]) as f:
-            if "pixels" not in f.files:
-                raise SweepError(f"{p['demos']} has no pixels; pixel runs need demos made with 'otil demos --pixels'")
+        with np.load(p["demos"]) as f:  # demo sets store one array per demo: pixels_0, pixels_1, ...
+            if "pixels_0" not in f.files:
+                expert = f"data/experts/{env_id.split(':', 1)[-1]}"
+                raise SweepError(f"{p['demos']} has no pixels; pixel runs need demos with frames: "
+                                 f"otil demos --expert {expert} --pixels --out ... (from a state expert)")
     return p
 
 
@@ -247,8 +253,15 @@ def _fmt(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+#: the longest cell id: a directory name must fit in 255 bytes, and the paths under it in PATH_MAX
+MAX_ID = 120
+
+
 def cell_id(params: dict[str, Any]) -> str:
-    """Readable and unique: ``<task>__<obs>__<method>[__k=v...]__s<seed>__<digest>``."""
+    """Readable and unique: ``<task>__<obs>__<method>[__k=v...]__s<seed>__<digest>``.
+
+    At most :data:`MAX_ID` characters: the readable part is cut to fit, the seed and digest always stay.
+    """
     parts = [params["env_id"].replace(":", "_"), params["obs"], params["method"]]
     parts += [f"{k}={_fmt(v)}" for k, v in sorted(params["reward_overrides"].items())]
     parts += [f"{k}={_fmt(v)}" for k, v in sorted(params["agent_overrides"].items())]
@@ -259,8 +272,9 @@ def cell_id(params: dict[str, Any]) -> str:
     ident = {k: v for k, v in params.items() if k not in ("demos", "device")}
     ident["demos_sha256"] = _sha256(params["demos"])
     digest = hashlib.sha1(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    name = "__".join(parts + [f"s{params['seed']}", digest])
-    return "".join(c if c.isalnum() or c in "._=-" else "-" for c in name)
+    tail = f"__s{params['seed']}__{digest}"
+    head = "".join(c if c.isalnum() or c in "._=-" else "-" for c in "__".join(parts))
+    return head[: MAX_ID - len(tail)] + tail  # the digest keeps a shortened id unique
 
 
 def cell_status(run_dir: str) -> str:
