@@ -1,16 +1,22 @@
 # One command each: `make quickstart` (set up + run the main job), `make test`
 # (set up + run the tests). Both create .venv with the CPU build of torch.
+#
+# torch is installed first, and which build is explicit: by default the CPU build (the local version
+# +cpu exists only on PyTorch's CPU index). For a GPU, name a CUDA build and its index, e.g.
+#   make setup TORCH=torch==2.13.0 TORCH_INDEX=https://download.pytorch.org/whl/cu128
+# or install torch yourself first and use TORCH= (nothing) to keep it.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-TORCH ?= torch==2.13.0
+TORCH ?= torch==2.13.0+cpu
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
 .PHONY: setup quickstart test test-all docs bench bench-imitation bench-sweep demos gpu-prep clean
 
 $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
-	# torch first and pinned: an unpinned torch would pull a multi-GB CUDA build.
-	$(BIN)/pip install -q "$(TORCH)"
+	# torch first and pinned to a build: an unpinned torch from PyPI is a multi-GB CUDA build.
+	$(if $(strip $(TORCH)),$(BIN)/pip install -q $(TORCH) $(if $(strip $(TORCH_INDEX)),--extra-index-url $(TORCH_INDEX)))
 	$(BIN)/pip install -q -e ".[test,plot,dmc,atari,ray,sb3,minari,docs]"
 	touch $(BIN)/otil
 
