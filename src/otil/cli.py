@@ -169,7 +169,11 @@ REWARD_FLAGS = {
     "top-k": ("top_k", int, "K of the top-K aggregate (Fig. 11; default 3 states, 1 pixels/Atari)"),
     "scale": ("scale", float, "reward scale alpha (default 10 states, 200 pixels, 1000 Atari)"),
     "beta": ("beta", float, "beta of the exp squashing (PWIL: 5)"),
-    "eps": ("eps", float, "entropic regularisation / soft-DTW temperature"),
+    "eps": ("eps", float, "entropic regularisation (sinkhorn, gw; in [1e-4, 1e3]): absolute by default, as "
+            "POT's reg (the paper's 0.01 suits the cosine cost, in [0, 2]); with --eps-mode relative, times the "
+            "episode's largest cost. soft_dtw / gdtw: the temperature"),
+    "eps-mode": ("eps_mode", str, "absolute (default) or relative: what sinkhorn's eps is relative to; relative "
+                 "suits the euclidean cost, whose scale varies by task (10-18 on DMC states)"),
     "num-demos": ("num_demos", int, "use only the first N demos"),
     "sync-every": ("update_every", int, "P: episodes between target-encoder syncs / agent-statistics refreshes"),
     "subsample": ("subsample", int, "concat aggregate: keep every k-th demo step"),
@@ -633,9 +637,39 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args))
-    except (DemoError, EnvError, OTInputError, RewarderInputError, FileNotFoundError, ValueError) as exc:  # SweepError too
+    except (DemoError, EnvError, OTInputError, RewarderInputError, ValueError) as exc:  # SweepError too
         print(f"otil {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:  # an optional dependency: say which extra brings it
+        print(f"otil {args.command}: error: {missing_module_message(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a missing file, a full disk, a read-only directory
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) and str(exc.filename) not in str(exc) else ""
+        print(f"otil {args.command}: error: {exc}{where}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # before a run's own handler is installed (start-up) or outside runs
+        print(f"otil {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        from gymnasium.error import Error as GymError
+
+        if isinstance(exc, GymError):  # e.g. gymnasium's MuJoCo environments without mujoco installed
+            print(f"otil {args.command}: error: gymnasium: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+#: optional modules -> the otil extra (pip install 'otil[EXTRA]') that installs them
+EXTRAS = {"dm_control": "dmc", "mujoco": "dmc", "cv2": "dmc", "matplotlib": "plot", "ale_py": "atari",
+          "ray": "ray", "stable_baselines3": "sb3", "minari": "minari", "h5py": "minari", "mkdocs": "docs"}
+
+
+def missing_module_message(exc: ModuleNotFoundError) -> str:
+    """One line: which module is missing and the pip line that installs it."""
+    top = (exc.name or "").split(".")[0]
+    if top in EXTRAS:
+        return f"{top} is not installed; pip install 'otil[{EXTRAS[top]}]'"
+    return f"{exc}; install the package that provides {top or 'it'}"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -114,3 +114,74 @@ def test_constant_and_zero_observations_give_finite_rewards(demos):
             assert np.isfinite(r(agent)).all()
     const_demo = [np.ones((10, 4), np.float32)]
     assert np.isfinite(make_rewarder("pwil", const_demo)(np.zeros((10, 4), np.float32))).all()
+
+
+@pytest.mark.parametrize("override, match", [
+    ({"scale": float("inf")}, "scale must be in"), ({"scale": 1e40}, "scale must be in"),
+    ({"eps": 1e-12}, r"eps must be in \[0.0001"), ({"eps": 1e-5}, "solver=emd"), ({"beta": float("inf")}, "beta"),
+    ({"tol": 2.0}, "tol must be in"), ({"eps_mode": "relative", "solver": "emd"}, "applies to solver='sinkhorn'"),
+    ({"eps_mode": "cost"}, "unknown eps_mode"),
+])
+def test_out_of_range_numbers_are_refused_with_the_range(demos, override, match):
+    with pytest.raises(RewarderInputError, match=match):
+        make_rewarder("otil", demos, **override)
+
+
+def test_the_range_ends_give_finite_rewards_that_no_preset_lets_go_nan(demos):
+    agent = smooth_traj(30, 4, 9)
+    for kw in ({"eps": 1e-4}, {"scale": 1e6}, {"scale": 1e6, "squash": "exp", "beta": 1e4}):
+        assert np.isfinite(make_rewarder("otil", demos, **kw)(agent)).all(), kw
+
+
+def test_a_solve_at_its_iteration_cap_warns_once_and_is_counted(demos):
+    from otil.ot import ConvergenceWarning
+
+    r = make_rewarder("otil", demos, eps=1e-4, max_iter=5)
+    with pytest.warns(ConvergenceWarning, match="iteration cap"):
+        r(smooth_traj(30, 4, 9))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r(smooth_traj(30, 4, 10))  # counted, not warned again
+    assert r.last_info["non_converged"] == 2 and r.last_info["converged"] is False
+
+
+def test_relative_eps_scales_with_the_cost(demos):
+    agent = smooth_traj(30, 4, 9)
+    a = make_rewarder("otil", demos, cost="euclidean", preprocessor="identity", eps=0.01, eps_mode="relative")
+    b = make_rewarder("otil", [10 * d for d in demos], cost="euclidean", preprocessor="identity", eps=0.01,
+                      eps_mode="relative")
+    np.testing.assert_allclose(10 * a(agent), b(10 * agent), rtol=1e-3, atol=1e-4)  # same plan at 10x the cost
+
+
+def test_reversed_views_and_constant_trajectories(demos):
+    rev = [d[::-1] for d in demos]
+    for preset in ("otil", "pwil", "sil", "gwil", "gdtw"):
+        r = make_rewarder(preset, rev)
+        assert np.isfinite(r(demos[0][::-1])).all(), preset
+    const = [np.ones((20, 3), np.float32)] * 3
+    r = make_rewarder("otil", const)
+    same, other = r(np.ones((20, 3), np.float32)).sum(), r(smooth_traj(20, 3, 1)).sum()
+    assert same == pytest.approx(0.0) and same > other  # identical constants: the best reward, not the worst
+
+
+def test_atari_demo_sets_get_atari_scale_without_a_setting(tmp_path):
+    from otil.data import load_demos, save_demos
+
+    path = str(tmp_path / "pong.npz")
+    save_demos(path, env_id="atari:Pong", states=None, actions=[np.zeros(4, np.int64)] * 2, rewards=[np.ones(4)] * 2,
+               pixels=[np.zeros((5, 1, 84, 84), np.uint8)] * 2, action_space={"kind": "discrete", "n": 6})
+    demos = load_demos(path, obs="pixels")
+    import torch
+
+    assert make_rewarder("otil", demos, encoder=torch.nn.Flatten()).config.scale == 1000.0
+
+
+def test_cuda_on_a_cpu_build_is_a_clear_error(demos):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    with pytest.raises(RewarderInputError, match="use --device cpu"):
+        make_rewarder("otil", demos, device="cuda")

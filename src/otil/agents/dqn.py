@@ -18,10 +18,15 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from otil.agents.checks import check_config
+
 
 @dataclass(frozen=True)
 class DQNConfig:
     """Hyper-parameters (defaults: the paper's Table 2 for Atari)."""
+
+    def __post_init__(self) -> None:
+        check_config(self)  # bad values stop here, naming the valid range
 
     lr: float = 6.25e-5
     """Adam learning rate"""

@@ -25,12 +25,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from otil.agents.checks import check_config
 from otil.nn import ConvEncoder
 
 
 @dataclass(frozen=True)
 class DrQv2Config:
     """Hyper-parameters (defaults: the paper's Table 2 for DMC pixels)."""
+
+    def __post_init__(self) -> None:
+        check_config(self)  # bad values stop here, naming the valid range
 
     lr: float = 1e-4
     """Adam learning rate"""

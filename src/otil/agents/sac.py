@@ -26,12 +26,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from otil.agents.checks import check_config
 from otil.data.replay import ReplayBuffer
 
 
 @dataclass(frozen=True)
 class SACConfig:
     """Hyper-parameters (defaults: the paper's Table 2 for DMC states)."""
+
+    def __post_init__(self) -> None:
+        check_config(self)  # bad values stop here, naming the valid range
 
     lr: float = 1e-4
     """Adam learning rate of actor, critic and temperature"""

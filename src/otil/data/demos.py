@@ -145,6 +145,34 @@ def _stack(frames: np.ndarray, stack: int) -> np.ndarray:
     return np.concatenate([padded[k : k + len(frames)] for k in range(stack)], axis=1)
 
 
+#: meta entries every demo set has, with their type
+_META_KEYS: dict[str, type | tuple[type, ...]] = {"format": str, "env_id": str, "kinds": list, "shapes": dict,
+                                                   "num_demos": int, "lengths": list}
+
+
+def _read_meta(data: Any, path: str) -> dict[str, Any]:
+    """The demo set's JSON meta, checked for the entries the loader relies on."""
+    try:
+        meta = json.loads(str(data["meta"]))
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise DemoError(f"{path}: its meta entry is not JSON ({exc})") from exc
+    if not isinstance(meta, dict):
+        raise DemoError(f"{path}: meta must be a JSON object, got {type(meta).__name__}")
+    if meta.get("format") != "otil-demos":
+        return meta  # reported by the caller with the format it names
+    bad = [k for k, t in _META_KEYS.items() if not isinstance(meta.get(k), t) or isinstance(meta.get(k), bool)]
+    if bad:
+        raise DemoError(f"{path}: meta is missing or has the wrong type for {', '.join(bad)}")
+    n = meta["num_demos"]
+    if n < 1 or len(meta["lengths"]) != n:
+        raise DemoError(f"{path}: meta says num_demos={n} with {len(meta['lengths'])} lengths; a demo set holds "
+                        "at least one demo, one length each")
+    unknown = [k for k in meta["kinds"] if k not in KINDS]
+    if not meta["kinds"] or unknown or any(k not in meta["shapes"] for k in meta["kinds"]):
+        raise DemoError(f"{path}: meta kinds {meta['kinds']} must be among {', '.join(KINDS)}, each with a shape")
+    return meta
+
+
 def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, frame_stack: int | None = None,
                stride: int = 1, action_repeat: int | None = None) -> DemoSet:
     """Load and validate a demo set; ``env_id``, when given, must match the file's.
@@ -166,12 +194,15 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
         raise DemoError(f"demonstration file not found: {path} (make one with 'otil demos')")
     try:
         data = np.load(path, allow_pickle=False)
-        files = set(data.files)
-    except (zipfile.BadZipFile, ValueError, OSError) as exc:
-        raise DemoError(f"{path} is not a demonstration set (.npz): {exc}") from exc
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise DemoError(f"{path} is not a demonstration set (.npz): {exc or 'empty file'}") from exc
+    if not hasattr(data, "files"):  # a plain .npy array under another name
+        raise DemoError(f"{path} holds a single array, not a demonstration set (.npz with a meta entry); "
+                        "make one with 'otil demos' or otil.data.save_demos")
+    files = set(data.files)
     if "meta" not in files:
         raise DemoError(f"{path} has no 'meta' entry: not an otil demonstration set")
-    meta = json.loads(str(data["meta"]))
+    meta = _read_meta(data, path)
     if meta.get("format") != "otil-demos" or meta.get("format_version", 0) > FORMAT_VERSION:
         raise DemoError(f"{path}: unsupported format {meta.get('format')!r} version {meta.get('format_version')!r} "
                         f"(this otil reads otil-demos up to version {FORMAT_VERSION})")
@@ -195,9 +226,12 @@ def load_demos(path: str, obs: str = "states", *, env_id: str | None = None, fra
         missing = [k for k in (f"actions_{i}", f"rewards_{i}", f"{obs}_{i}") if k not in files]
         if missing:
             raise DemoError(f"{path}: demo {i} is missing {', '.join(missing)}")
-        s = data[f"states_{i}"] if "states" in meta["kinds"] else None
-        a, r = data[f"actions_{i}"], data[f"rewards_{i}"]
-        p = data[f"pixels_{i}"] if obs == "pixels" else None
+        try:
+            s = data[f"states_{i}"] if "states" in meta["kinds"] else None
+            a, r = data[f"actions_{i}"], data[f"rewards_{i}"]
+            p = data[f"pixels_{i}"] if obs == "pixels" else None
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+            raise DemoError(f"{path}: demo {i} cannot be read ({exc}); the file is damaged") from exc
         _check_demo(i, s, a, r, p)
         if s is not None and list(s.shape[1:]) != meta["shapes"]["states"]:
             raise DemoError(f"demo {i}: states have per-step shape {list(s.shape[1:])}, meta says {meta['shapes']['states']}")

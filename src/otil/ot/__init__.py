@@ -6,7 +6,7 @@ matrix of shape ``(..., n, m)``; ``return_info=True`` adds a
 :class:`SolverInfo` (iterations, marginal error, objective value).
 """
 
-from otil.ot._common import OTInputError, SolverInfo
+from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo
 from otil.ot.dtw import dtw, gdtw, quadratic_tensor, soft_dtw
 from otil.ot.emd import emd
 from otil.ot.greedy import greedy
@@ -15,6 +15,7 @@ from otil.ot.identity import identity
 from otil.ot.sinkhorn import sinkhorn
 
 __all__ = [
+    "ConvergenceWarning",
     "OTInputError",
     "SolverInfo",
     "dtw",

@@ -20,6 +20,10 @@ class OTInputError(ValueError):
     """A solver was given a cost tensor or weights it cannot work with."""
 
 
+class ConvergenceWarning(UserWarning):
+    """A solver stopped at its iteration cap before its tolerance: the plan misses the marginals."""
+
+
 @dataclass(frozen=True)
 class SolverInfo:
     """Diagnostics of one (batched) solve.

@@ -94,7 +94,7 @@ def gw(
             delta = (energy - new).abs()
             done = ((delta <= tol * new.abs()) | (delta <= tol)).all()
         else:
-            G_new = sinkhorn(2.0 * L, a, b, eps=eps, tol=1e-9, max_iter=10_000)
+            G_new = sinkhorn(2.0 * L, a, b, eps=eps, tol=1e-9, max_iter=10_000, warn=False)  # an inner step
             done = ((G_new - G).abs().sum((-2, -1)) <= tol).all()
             G = G_new
             L = quadratic_tensor(C1, C2, G)

@@ -34,13 +34,14 @@ euclidean, a demo against itself), see docs/benchmarks.md.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Literal, overload
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import OTInputError, SolverInfo, marginal_error, plan_value, prepare
+from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo, marginal_error, plan_value, prepare
 
 # Kernel entries are floored at exp(-60) (padding is masked to exact 0): keeps
 # float32 away from denormals; the mass this adds is below n*m*exp(-40) ~ 2e-11
@@ -234,13 +235,13 @@ def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, ke
 def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
-    method: Literal["stabilized", "log"] = ..., return_info: Literal[False] = ...,
+    method: Literal["stabilized", "log"] = ..., return_info: Literal[False] = ..., warn: bool = ...,
 ) -> Tensor: ...
 @overload
 def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
-    method: Literal["stabilized", "log"] = ..., return_info: Literal[True],
+    method: Literal["stabilized", "log"] = ..., return_info: Literal[True], warn: bool = ...,
 ) -> tuple[Tensor, SolverInfo]: ...
 
 
@@ -257,6 +258,7 @@ def sinkhorn(
     omega: float = 1.7,
     method: Literal["stabilized", "log"] = "stabilized",
     return_info: bool = False,
+    warn: bool = True,
 ) -> Tensor | tuple[Tensor, SolverInfo]:
     """Entropic OT plan of Eq. (11) for a batch of cost matrices.
 
@@ -273,6 +275,8 @@ def sinkhorn(
         omega: over-relaxation factor in [1, 2); 1 is plain Sinkhorn (module doc).
         method: "stabilized" (default, fast) or "log" (logsumexp updates only).
         return_info: also return a :class:`SolverInfo`.
+        warn: a :class:`ConvergenceWarning` when ``max_iter`` is reached with
+            some marginal error above ``tol`` (the plan then misses the weights).
 
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).
@@ -303,6 +307,9 @@ def sinkhorn(
         )
         it = max(it, it_s)
     P = P.reshape(C.shape)
+    if warn and not bool((err < tol).all()):
+        warnings.warn(f"sinkhorn stopped at max_iter={max_iter} with marginal error {float(err.max()):.3g} > tol={tol:g} "
+                      f"(eps={eps:g}): raise max_iter or eps", ConvergenceWarning, stacklevel=2)
     if not return_info:
         return P
     info = SolverInfo(

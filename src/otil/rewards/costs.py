@@ -1,9 +1,11 @@
 """Ground costs c(x, y) between embedded observations (Section 3, "Cost").
 
 All functions take x ``(..., n, d)`` and y ``(..., m, d)`` (batch dims
-broadcast) and return ``(..., n, m)``. None of them returns NaN: zero-norm
-vectors have cosine cost 1 (orthogonal to everything) and the euclidean
-distances are clamped at 0 before the square root.
+broadcast) and return ``(..., n, m)``. None of them returns NaN: a zero-norm
+vector has cosine cost 1 to every non-zero vector (orthogonal to it) and 0 to
+another zero vector (the same point: a constant trajectory standardised by its
+own statistics matches constant demos), and the euclidean distances are
+clamped at 0 before the square root.
 """
 
 from __future__ import annotations
@@ -17,9 +19,13 @@ _NORM_EPS = 1e-8
 
 def cosine(x: Tensor, y: Tensor) -> Tensor:
     """Eq. (8): C_ij = 1 - <x_i, y_j> / (|x_i| |y_j|), in [0, 2]."""
-    xn = x / x.norm(dim=-1, keepdim=True).clamp(min=_NORM_EPS)
-    yn = y / y.norm(dim=-1, keepdim=True).clamp(min=_NORM_EPS)
-    return (xn @ yn.transpose(-1, -2)).neg_().add_(1.0).clamp_(0.0, 2.0)  # in place: one (n, m) tensor
+    nx, ny = x.norm(dim=-1, keepdim=True), y.norm(dim=-1, keepdim=True)
+    xn, yn = x / nx.clamp(min=_NORM_EPS), y / ny.clamp(min=_NORM_EPS)
+    C = (xn @ yn.transpose(-1, -2)).neg_().add_(1.0).clamp_(0.0, 2.0)  # in place: one (n, m) tensor
+    zx, zy = nx < _NORM_EPS, ny < _NORM_EPS
+    if bool(zx.any()) and bool(zy.any()):  # two zero vectors are the same point
+        C.masked_fill_(zx & zy.transpose(-1, -2), 0.0)
+    return C
 
 
 def sqeuclidean(x: Tensor, y: Tensor) -> Tensor:

@@ -26,7 +26,7 @@ from otil.rewards.aggregate import AGGREGATES
 from otil.rewards.costs import COSTS
 from otil.rewards.errors import RewarderInputError
 from otil.rewards.preprocess import PREPROCESSORS
-from otil.rewards.rewarder import GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays
+from otil.rewards.rewarder import EPS_MODES, GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays
 from otil.rewards.squash import SQUASHES
 
 PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
@@ -38,8 +38,17 @@ SCALES = {"states": 10.0, "pixels": 200.0, "atari": 1000.0}
 OVERRIDE_TYPES: dict[str, type] = {
     "preprocessor": str, "cost": str, "solver": str, "squash": str, "aggregate": str, "top_k": int, "scale": float,
     "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int, "max_iter": int, "tol": float,
+    "eps_mode": str,
 }
 OVERRIDES = tuple(OVERRIDE_TYPES)
+
+#: the valid range of each number an override can set: (low, high), inclusive. A reward scale past 1e6 or
+#: an entropic eps below 1e-4 gives non-finite rewards or plans that never meet their marginals in float32.
+RANGES: dict[str, tuple[float, float]] = {
+    "scale": (1e-6, 1e6), "beta": (1e-6, 1e4), "eps": (1e-4, 1e3), "tol": (1e-9, 1.0),
+    "top_k": (1, 10**6), "num_demos": (1, 10**6), "update_every": (1, 10**9), "subsample": (1, 10**6),
+    "max_iter": (1, 10**7),
+}
 
 _CHOICES = {
     "preprocessor": PREPROCESSORS,
@@ -47,6 +56,7 @@ _CHOICES = {
     "solver": SOLVERS,
     "squash": SQUASHES,
     "aggregate": AGGREGATES,
+    "eps_mode": EPS_MODES,
 }
 
 
@@ -58,7 +68,7 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
     if setting not in SCALES:
         raise RewarderInputError(f"unknown setting {setting!r}; valid: {', '.join(SCALES)}")
     common = dict(scale=SCALES[setting], beta=5.0, eps=None, top_k=1, num_demos=None, update_every=1,
-                  subsample=None, max_iter=None, tol=None, squash="linear")
+                  subsample=None, max_iter=None, tol=None, squash="linear", eps_mode="absolute")
     if preset == "otil":
         return {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize",
                 "cost": "cosine", "solver": "sinkhorn", "aggregate": "topk", "top_k": 1 if pixels else 3}
@@ -97,7 +107,13 @@ def resolve_config(preset: str, *, pixels: bool, setting: str | None = None,
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
                 raise RewarderInputError(f"{name} must be a positive number, got {value!r}")
             value = float(value)
+        if name in RANGES and not RANGES[name][0] <= value <= RANGES[name][1]:
+            lo, hi = RANGES[name]
+            hint = " (for a near-exact plan use solver=emd)" if name == "eps" and value < lo else ""
+            raise RewarderInputError(f"{name} must be in [{lo:g}, {hi:g}], got {value!r}{hint}")
         resolved[name] = value
+    if resolved["eps_mode"] == "relative" and resolved["solver"] != "sinkhorn":
+        raise RewarderInputError(f"eps_mode='relative' applies to solver='sinkhorn', not {resolved['solver']!r}")
     if "top_k" in overrides and resolved["aggregate"] != "topk":
         raise RewarderInputError(f"top_k only applies to aggregate='topk', but aggregate is {resolved['aggregate']!r}")
     if resolved["solver"] in GROMOV_SOLVERS and resolved["aggregate"] == "concat":
@@ -124,7 +140,8 @@ def make_rewarder(
         encoder: a torch module for the encoder-based preprocessors (or the
             discriminator's network); the loop can also ``rewarder.sync`` later.
         setting: "states", "pixels" or "atari", for the Table 2 reward scale;
-            inferred from the demos' shape when None.
+            when None: "atari" for a demo set of an ``atari:`` environment,
+            else "pixels" or "states" by the demos' shape.
         device: where embeddings, costs and solves live ("cpu", "cuda").
         seed: seeds the random encoder / discriminator initialisation.
         **overrides: any of ``OVERRIDES``, e.g. ``cost="euclidean"``,
@@ -135,6 +152,10 @@ def make_rewarder(
             message lists the valid ones), or demonstrations it cannot use.
     """
     arrays = _demo_arrays(demos)
+    if setting is None:  # a loaded demo set knows its environment: Atari frames get Atari's scale, not DMC's
+        meta = getattr(demos, "meta", None)
+        if isinstance(meta, dict) and str(meta.get("env_id", "")).startswith("atari:"):
+            setting = "atari"
     resolved = resolve_config(preset, pixels=arrays[0].ndim == 4, setting=setting, overrides=overrides)
     n_demos = min(len(arrays), resolved["num_demos"] or len(arrays))
     if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:

@@ -26,8 +26,9 @@ weight, which carries no mass; the agent trajectory is never padded.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,8 @@ import torch
 from torch import Tensor, nn
 
 from otil import ot
+from otil.device import check_device
+from otil.ot import ConvergenceWarning
 from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
 from otil.rewards.costs import COSTS
 from otil.rewards.errors import RewarderInputError
@@ -45,6 +48,8 @@ SOLVERS = ("sinkhorn", "emd", "greedy", "gw", "gdtw", "soft_dtw", "dtw", "identi
 LINEAR_SOLVERS = ("sinkhorn", "emd", "greedy", "soft_dtw", "dtw", "identity")
 GROMOV_SOLVERS = ("gw", "gdtw")
 _PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")  # alignments that are not unit-mass couplings
+#: what Sinkhorn's eps is relative to: absolute (as POT's reg), or relative (times the largest cost of the batch)
+EPS_MODES = ("absolute", "relative")
 
 
 @dataclass(frozen=True)
@@ -81,6 +86,9 @@ class RewarderConfig:
     """solver iteration cap; None: solver default"""
     tol: float | None = None
     """solver tolerance (sinkhorn: marginal error); None: solver default"""
+    eps_mode: str = "absolute"
+    """sinkhorn's eps: absolute (POT's reg; the paper's 0.01 on the cosine cost, which lies in [0, 2]) or
+    relative (eps times the largest cost of the episode's batch, for unbounded costs such as euclidean)"""
     overrides: tuple[str, ...] = field(default=())
     """names set explicitly by the caller (for error messages and logs)"""
 
@@ -107,7 +115,7 @@ def _demo_arrays(demos: Any) -> list[np.ndarray]:
     for i, d in enumerate(demos):
         arr = d.detach().cpu().numpy() if isinstance(d, Tensor) else np.asarray(d)
         _check_traj(arr, f"demo {i}")
-        out.append(arr)
+        out.append(np.ascontiguousarray(arr))  # a reversed view (x[::-1]) has negative strides torch cannot take
     shapes = {a.shape[1:] for a in out}
     if len(shapes) > 1:
         raise RewarderInputError(f"demos have mixed per-step shapes {sorted(shapes)}; all demos must share one observation shape")
@@ -123,6 +131,9 @@ def _check_traj(arr: np.ndarray, what: str) -> None:
         raise RewarderInputError(f"{what} is empty (0 steps)")
     if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
         raise RewarderInputError(f"{what} contains NaN or inf")
+
+
+_DEFAULTS = {f.name: f.default for f in fields(RewarderConfig) if f.default is not MISSING}
 
 
 class Rewarder:
@@ -147,7 +158,10 @@ class Rewarder:
         seed: int = 0,
     ) -> None:
         self.config = config
-        self.device = torch.device(device)
+        try:
+            self.device = check_device(device)
+        except ValueError as exc:
+            raise RewarderInputError(str(exc)) from None
         arrays = _demo_arrays(demos)
         if config.num_demos is not None:
             arrays = arrays[: config.num_demos]
@@ -168,12 +182,14 @@ class Rewarder:
         self._expert_mask: Tensor | None = None  # (N, M) weights, 0 on padding
         self._expert_intra: Tensor | None = None  # (N, M, M), Gromov solvers
         self.episodes = 0
+        self.non_converged = 0  # solves that stopped at max_iter above tol
         self.last_info: dict[str, Any] = {}
 
     # -- the pipeline ----------------------------------------------------
     def _check_agent(self, agent_obs: Any) -> np.ndarray:
         arr = agent_obs.detach().cpu().numpy() if isinstance(agent_obs, Tensor) else np.asarray(agent_obs)
         _check_traj(arr, "agent trajectory")
+        arr = np.ascontiguousarray(arr)  # negative strides (x[::-1]) are copied once
         self.preprocessor.check_obs(tuple(arr.shape[1:]), "the agent trajectory")
         if tuple(arr.shape[1:]) != self.obs_shape and self.config.solver not in GROMOV_SOLVERS:
             raise RewarderInputError(
@@ -197,10 +213,13 @@ class Rewarder:
         assert self._expert_mask is not None
         return self._expert, self._expert_mask
 
-    def _solver_kwargs(self) -> dict[str, Any]:
+    def _solver_kwargs(self, C: Tensor | None = None, mask: Tensor | None = None) -> dict[str, Any]:
         c, kw = self.config, {}
         if c.solver == "sinkhorn":
-            kw = {"eps": 0.01 if c.eps is None else c.eps}
+            kw = {"eps": 0.01 if c.eps is None else c.eps, "warn": False}  # the rewarder warns once, and counts
+            if c.eps_mode == "relative" and C is not None and mask is not None:
+                top = float((C * mask.unsqueeze(-2)).amax())  # the largest cost to a real (unpadded) demo step
+                kw["eps"] *= max(top, 1e-6)
         elif c.solver == "soft_dtw" and c.eps is not None:
             kw = {"gamma": c.eps}
         elif c.solver == "gw" and c.eps is not None:
@@ -228,7 +247,7 @@ class Rewarder:
             if xa.shape[-1] != XE.shape[-1]:
                 raise RewarderInputError(f"agent embeddings have dimension {xa.shape[-1]}, demos {XE.shape[-1]}")
             C = cost(xa.unsqueeze(0), XE)  # (N, n, M): every demo in one batch
-            P, info = getattr(ot, cfg.solver)(C, None, mask, return_info=True, **self._solver_kwargs())
+            P, info = getattr(ot, cfg.solver)(C, None, mask, return_info=True, **self._solver_kwargs(C, mask))
             if cfg.solver in _PATH_SOLVERS:
                 P.div_(n)
             pseudo = P.mul_(C).sum(-1).neg_()  # Eq. (5), in place: no third (N, n, M) tensor
@@ -248,12 +267,21 @@ class Rewarder:
         if not torch.isfinite(rewards).all():  # pragma: no cover - a bug, never an input
             raise FloatingPointError(f"rewarder produced non-finite rewards (solver {cfg.solver}); please report")
         self.episodes += 1
+        if not info.converged:
+            self.non_converged += 1
+            if self.non_converged == 1:
+                warnings.warn(f"the {cfg.solver} solve stopped at its iteration cap with marginal error "
+                              f"{float(info.marginal_error.max()):.3g}: the plan does not match the trajectories' "
+                              "masses. Raise max_iter or eps (or use eps_mode='relative' with unbounded costs); "
+                              "later non-converged solves are counted in last_info['non_converged'], "
+                              "not warned about", ConvergenceWarning, stacklevel=3)
         self.last_info = {
             "chosen": chosen,
             "costs": ot_costs.cpu().numpy(),
             "iterations": info.iterations,
             "marginal_error": float(info.marginal_error.max()),
             "converged": info.converged,
+            "non_converged": self.non_converged,
         }
         history = getattr(self.preprocessor, "std_history", None)
         if history:  # rolling agent statistics: Figure 2's sigma_min and sigma_max
@@ -270,12 +298,15 @@ class Rewarder:
         return self.preprocessor.adversarial_update(self._check_agent(agent_obs), self.demos)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"config": self.config.to_dict(), "episodes": self.episodes, "preprocessor": self.preprocessor.state_dict()}
+        return {"config": self.config.to_dict(), "episodes": self.episodes, "non_converged": self.non_converged,
+                "preprocessor": self.preprocessor.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if state["config"] != self.config.to_dict():
+        saved = {**_DEFAULTS, **state["config"]}  # a checkpoint from before a field existed has its default
+        if saved != self.config.to_dict():
             raise RewarderInputError("rewarder state was saved with another configuration")
         self.episodes = int(state["episodes"])
+        self.non_converged = int(state.get("non_converged", 0))
         self.preprocessor.load_state_dict(state["preprocessor"])
         self._cache_version = -1
 
@@ -285,6 +316,8 @@ __all__ = [
     "COSTS",
     "GROMOV_SOLVERS",
     "PREPROCESSORS",
+    "ConvergenceWarning",
+    "EPS_MODES",
     "Rewarder",
     "RewarderConfig",
     "SOLVERS",

@@ -207,6 +207,8 @@ def imitate(
         summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
                         reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume,
                         on_resume=lambda: record_budget(out, frames))
+        if hasattr(rewarder, "non_converged"):  # solves that stopped at max_iter (the rewarder warned once)
+            summary["non_converged_solves"] = int(rewarder.non_converged)
         summary["expert_return"] = expert_return
         if summary.get("final_eval_return") is not None:
             summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None

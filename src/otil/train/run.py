@@ -13,6 +13,7 @@ import torch
 from otil import __version__
 from otil.agents import DQN, SAC, DQNConfig, DrQv2, DrQv2Config, SACConfig
 from otil.data import PixelReplayBuffer, ReplayBuffer
+from otil.device import check_device
 from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train.loop import LoopConfig, train
@@ -61,6 +62,7 @@ def build(
     (e.g. ``{"lr": 3e-4}``); ``env_kwargs`` go to :func:`otil.envs.make` (e.g.
     ``{"action_repeat": 8}``).
     """
+    check_device(device)
     env = make(env_id, obs=obs, seed=seed, **(env_kwargs or {}))
     eval_env = make(env_id, obs=obs, seed=seed + 10_000, **(env_kwargs or {}))
     repeat = int(getattr(env, "action_repeat", 1))
