@@ -10,7 +10,7 @@ from otil.data import ReplayBuffer
 
 def _bandit_agent(**kw):
     cfg = DrQv2Config(hidden_dim=64, feature_dim=16, lr=3e-3, batch_size=64, seed_frames=0, update_every=1,
-                      std_schedule_frames=1000, **kw)
+                      std_schedule_steps=1000, **kw)
     return DrQv2(obs_shape=(1,), action_dim=1, config=cfg, action_repeat=1, seed=0)
 
 
@@ -45,3 +45,18 @@ def test_state_dict_round_trip_without_an_encoder_optimiser():
 def test_observations_must_be_pixel_stacks_or_flat_states():
     with pytest.raises(ValueError, match=r"pixel stacks \(C, H, W\) or flat states \(d,\).*\(3, 4\)"):
         DrQv2(obs_shape=(3, 4), action_dim=1)
+
+
+def test_the_noise_schedule_counts_agent_steps_as_drqv2_does():
+    cfg = DrQv2Config(hidden_dim=8, feature_dim=4, std_schedule_steps=500_000)
+    agent = DrQv2(obs_shape=(1,), action_dim=1, config=cfg, action_repeat=2, seed=0)
+    # 250k agent steps (500k frames at repeat 2) are half way: std 0.55, not the 0.1 a frame count gives
+    assert agent.std(250_000) == pytest.approx(0.55) and agent.std(500_000) == pytest.approx(0.1)
+
+
+def test_runs_made_with_the_frame_schedule_load_with_the_same_noise():
+    from otil.train.run import build
+
+    _, _, agent, _, _, cfg = build(env_id="dmc:cartpole_swingup", obs="states", frames=1000, seed=0, hidden_dim=8,
+                                   backbone="ddpg", agent_overrides={"std_schedule_frames": 1_000_000})
+    assert cfg.std_schedule_steps == 500_000 and agent.std(250_000) == pytest.approx(0.55)

@@ -161,7 +161,7 @@ def test_long_ablation_ids_are_bounded_and_stay_unique(tmp_path):
             "aggregate": "argmax", "beta": 7.5, "eps": 0.05, "num_demos": 7, "update_every": 3, "max_iter": 500,
             "tol": 1e-5, "scale": 12.5}
     agent = {"hidden_dim": 512, "lr": 3e-4, "batch_size": 512, "seed_frames": 4000, "tau": 0.005,
-             "update_every": 2, "std_schedule_frames": 500000}
+             "update_every": 2, "std_schedule_steps": 500000}
     ids = {sw.cell_id(sw.normalize({"env_id": "dmc:quadruped_run", "method": "otil", "reward_overrides": over,
                                     "agent_overrides": {**agent, "nstep": n}, "action_repeat": 4},
                                    defaults={"frames": 1000}, demos=SHIPPED_DEMOS)) for n in (1, 2)}

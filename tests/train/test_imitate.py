@@ -273,7 +273,7 @@ def test_ddpg_backbone_on_states_trains_evaluates_and_resumes(tmp_path):
     assert rc == 0
     cfg = json.load(open(out / "config.json"))
     assert cfg["agent"] == "ddpg" and cfg["args"]["backbone"] == "ddpg"
-    assert cfg["agent_config"]["std_schedule_frames"] == 1_000_000 and cfg["agent_config"]["hidden_dim"] == 32
+    assert cfg["agent_config"]["std_schedule_steps"] == 1_000_000 and cfg["agent_config"]["hidden_dim"] == 32
     ev = evaluate_run(str(out), episodes=1)
     assert np.isfinite(ev["mean_return"])
     more = resume_imitate(str(out), frames=3000, progress=False)

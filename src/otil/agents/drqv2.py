@@ -4,7 +4,11 @@ DDPG with: DrQ-v2's conv encoder trained by the critic loss only; random-shift
 augmentation (pad 4, random crop, done with one bilinear ``grid_sample``);
 n-step returns (the replay's ``nstep``, 3); clipped double Q; a deterministic
 actor with scheduled exploration noise, std = linear(1.0 -> 0.1 over
-``std_schedule_frames``), clipped at 0.3 in the target policy smoothing.
+``std_schedule_steps`` agent steps), clipped at 0.3 in the target policy
+smoothing. The schedule counts agent steps, not frames, as DrQ-v2's does (its
+``schedule(stddev_schedule, step)`` is called with the global agent step; a
+frame is a step times the action repeat), so "linear(1, 0.1, 500000)" means
+the same here as there: 1M frames at action repeat 2.
 ``agent.encoder`` is the RL encoder that OTIL's target encoder copies (Eq. 10).
 
 With flat observations (``obs_shape=(d,)``) the same agent is the state-based
@@ -52,8 +56,8 @@ class DrQv2Config:
     """one update every this many agent steps"""
     seed_frames: int = 12000
     """uniformly random actions for the first frames"""
-    std_schedule_frames: int = 500_000
-    """exploration std goes linearly from 1.0 to 0.1 over these frames"""
+    std_schedule_steps: int = 500_000
+    """exploration std goes linearly from 1.0 to 0.1 over these agent steps (DrQ-v2's unit; frames = steps x repeat)"""
     stddev_clip: float = 0.3
     """clip of the target policy smoothing noise"""
 
@@ -136,7 +140,7 @@ class DrQv2:
         return random_shift(x.float()) if self.pixels else x.float()
 
     def std(self, step: int) -> float:
-        frac = min(step * self.action_repeat / self.config.std_schedule_frames, 1.0)
+        frac = min(step / self.config.std_schedule_steps, 1.0)  # agent steps, as DrQ-v2 counts them
         return 1.0 + frac * (0.1 - 1.0)
 
     @torch.no_grad()

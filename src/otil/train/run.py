@@ -54,7 +54,7 @@ def build(
     """Environment pair, backbone and replay for an observation type (Section 4's pairing).
 
     States with a continuous action space: SAC (or ``backbone="ddpg"``: DrQ-v2's
-    DDPG on states, noise std linear(1, 0.1) over 1M frames as Table 2 lists for
+    DDPG on states, noise std linear(1, 0.1) over 1M agent steps (2M frames at repeat 2) as Table 2 lists for
     states; n-step 1). Pixels with continuous actions (DMC): DrQ-v2 with a
     frame-once replay, n-step 3, buffer 150000. Discrete actions (Atari): DQN,
     n-step 3, buffer 1M. Returns (env, eval_env, agent, replay, agent name,
@@ -68,6 +68,8 @@ def build(
     repeat = int(getattr(env, "action_repeat", 1))
     overrides = {k: v for k, v in (("hidden_dim", hidden_dim), ("seed_frames", seed_frames)) if v is not None}
     overrides.update(agent_overrides or {})
+    if "std_schedule_frames" in overrides:  # runs made before the schedule counted agent steps (DrQ-v2's unit)
+        overrides["std_schedule_steps"] = max(int(overrides.pop("std_schedule_frames")) // repeat, 1)
     steps = max(frames // repeat, 1)
     space, shape = env.action_space, env.observation_space.shape
     kind = "discrete" if hasattr(space, "n") else "pixels" if len(shape) == 3 else "states"
@@ -85,7 +87,7 @@ def build(
                                    frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "drqv2", config
     if backbone == "ddpg":
-        config = _agent_config(DrQv2Config, {"std_schedule_frames": 1_000_000, **overrides})
+        config = _agent_config(DrQv2Config, {"std_schedule_steps": 1_000_000, **overrides})
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device,
                       seed=seed)
     else:
