@@ -228,10 +228,14 @@ def _check_resume_flags(args: argparse.Namespace) -> None:
 
 
 def _print_result(summary: dict, out: str) -> None:
+    from otil.train.scores import percent
+
     ret, expert = summary["final_eval_return"], summary.get("expert_return")
     line = f"true return {ret:.1f}"
-    if expert:
-        line += f"  |  expert {expert:.1f}  |  {100 * ret / expert:.0f}% of expert"
+    if expert is not None:
+        random = summary.get("random_return")
+        line += f"  |  expert {expert:.1f}" + ("" if random is None else f", random {random:.1f}")
+        line += f"  |  normalised {percent(summary.get('normalized_return'))}"
     print(f"{line}  ({summary['frames']} frames, {summary['fps']:.0f} frames/s)\nrun directory: {out}")
     split = summary.get("time_split")
     if split:
@@ -258,7 +262,9 @@ def _eval(args: argparse.Namespace) -> int:
     res = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, video=args.video, device=args.device)
     line = f"{res['env_id']}: true return {res['mean_return']:.1f} ± {res['std_return']:.1f} over {res['episodes']} episodes"
     if "expert_return" in res:
-        line += f"  (expert {res['expert_return']:.1f}: {100 * res['normalized_return']:.0f}%)"
+        from otil.train.scores import percent
+
+        line += f"  (expert {res['expert_return']:.1f}: normalised {percent(res['normalized_return'])})"
     print(line + (f"\nvideo: {res['video']}" if res["video"] else ""))
     return 0
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from otil.experiments.report import Run, aggregate, iqm, stratified_bootstrap_ci
+from otil.experiments.report import Run, aggregate, frames_to, iqm, stratified_bootstrap_ci
 
 
 def test_iqm_is_the_mean_of_the_middle_half():
@@ -41,6 +41,7 @@ def test_bootstrap_resamples_within_each_task_only():
 
 
 def _run(task, method, seed, final, expert=100.0):
+    """A run whose random policy scores 0 (no random return recorded: the score is final / expert)."""
     return Run(path="", env_id=task, method=method, seed=seed, frames=np.array([0, 10]),
                returns=np.array([0.0, final]), expert_return=expert)
 
@@ -102,11 +103,33 @@ def test_report_of_one_seed_gives_no_interval(tmp_path):
     _run_dir(tmp_path / "runs" / "s0", 0, [50, 90], {"interrupted": False})
     res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
     assert "90.0 (1 seed, no CI)" in res["table"] and "0.90 (1 seed, no CI)" in res["table"]
-    assert "±" not in res["table"].splitlines()[-1]
+    assert "[" not in res["table"].splitlines()[-1]
     _run_dir(tmp_path / "runs" / "s1", 1, [50, 70], {"interrupted": False})
     res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
-    half = stats.t.ppf(0.95, 1) * np.std([90, 70], ddof=1) / np.sqrt(2)
-    assert f"80.0 ± {half:.1f}" in res["table"]
+    # two seeds: the bootstrap means are 70, 80 or 90 (1/4, 1/2, 1/4): the 90% interval is [70, 90]
+    assert "80.0 [70.0, 90.0]" in res["table"]
+
+
+def test_intervals_stay_inside_the_seeds_range_unlike_student_t():
+    from otil.experiments.report import mean_ci
+
+    finals = np.array([[990.0], [995.0], [620.0]])  # three seeds near a task's ceiling of 1000
+    m, lo, hi = mean_ci(finals)
+    t_half = stats.t.ppf(0.95, 2) * finals.std(0, ddof=1) / np.sqrt(3)
+    assert m + t_half > 1000  # what the old band drew: above the feasible range
+    assert 620 <= lo < m < hi <= 995
+
+
+def test_normalised_scores_use_the_random_return():
+    from otil.train.scores import normalized_score
+
+    # Pendulum-like: expert -150, random -1200; an agent at -800 is 38% of the way, not 141%
+    assert normalized_score(-800.0, -150.0, -1200.0) == pytest.approx(400 / 1050)
+    assert normalized_score(-800.0, -150.0, None) is None  # old ratio undefined for a negative expert
+    assert normalized_score(50.0, 10.0, 10.0) is None  # expert no better than random: no score
+    run = Run(path="", env_id="gym:P", method="otil", seed=0, frames=np.array([0, 10, 20]),
+              returns=np.array([-1200.0, -300.0, -200.0]), expert_return=-150.0, random_return=-1200.0)
+    assert frames_to(run) == 20  # (-200 + 1200) / 1050 = 0.95
 
 
 def _override_run(path, seed, *, reward=None, agent=None, backbone=None, final=90.0):

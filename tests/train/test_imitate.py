@@ -98,7 +98,10 @@ def test_eval_scores_a_saved_agent_and_writes_a_video(tmp_path):
     imitate(out=str(tmp_path / "run"), method="otil", **{**FAST, "frames": 1000, "eval_every": 1000})
     video = str(tmp_path / "ep.mp4")
     res = evaluate_run(str(tmp_path / "run"), episodes=2, video=video)
-    assert len(res["returns"]) == 2 and 0 <= res["normalized_return"] < 2
+    cfg = json.load(open(tmp_path / "run" / "config.json"))
+    random, expert = cfg["demos"]["random_return"], cfg["demos"]["mean_return"]  # measured once, at the start
+    assert len(res["returns"]) == 2 and 0 <= random < 200 < expert
+    assert res["normalized_return"] == pytest.approx((res["mean_return"] - random) / (expert - random))
     assert os.path.getsize(video) > 1000
     import cv2
 

@@ -80,10 +80,12 @@ def save_demos(
     action_space: dict[str, Any] | None = None,
     made_by: dict[str, Any] | None = None,
     action_repeat: int | None = None,
+    random_return: float | None = None,
 ) -> None:
     """Write a demo set (see the module doc); validates before writing.
 
     ``states`` may be None for pixel-only environments (Atari), whose frames are grey (1, H, W).
+    ``random_return``: a uniformly random policy's mean return, for normalised scores (meta ``random_return``).
     """
     if states is None and pixels is None:
         raise DemoError("a demo set needs states, pixels or both")
@@ -114,6 +116,7 @@ def save_demos(
         "num_demos": n,
         "lengths": [int(len(r)) for r in rewards],
         "returns": [float(np.sum(r)) for r in rewards],
+        **({} if random_return is None else {"random_return": float(random_return)}),
         "made_by": {"otil_version": __version__, "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     **(made_by or {})},
     }

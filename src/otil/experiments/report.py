@@ -10,12 +10,15 @@ differ between runs of one method (each group is labelled with them, e.g.
 ``otil cost=euclidean``); seeds of one group are aggregated as the paper's figures do:
 
 - learning curves (Figures 4-6): the mean true return across seeds with a 90%
-  confidence band, mean +- t_{0.95, n-1} * s / sqrt(n) (Student's t, since
-  there are few seeds), on the evaluation frames every seed reached;
-- expert-normalised final returns (Figures 7-12): final return / mean demo
-  return, per seed, with the same 90% interval;
-- frames to 90% of the expert: per seed, the first evaluation at or above
-  0.9 x expert return; a seed that never gets there counts as not reached;
+  percentile-bootstrap band of the mean (seeds resampled with replacement),
+  on the evaluation frames every seed reached. A bootstrap interval stays
+  within the seeds' range, so it never leaves the task's feasible returns
+  (a Student-t band with 3 seeds ran below 0 and above 1000 on DMC);
+- normalised final returns (Figures 7-12): (R - R_random) / (R_expert - R_random)
+  per seed (:mod:`otil.train.scores`; runs without a recorded random return
+  use R_random = 0), with the same 90% interval;
+- frames to 90% of the expert: per seed, the first evaluation with a
+  normalised score of 0.9 or more; a seed that never gets there counts as not reached;
 - across tasks (Agarwal et al. 2021): the interquartile mean (IQM) of the
   expert-normalised final returns of all runs of a method, the mean of the
   middle 50% of the pooled scores, with a 95% stratified bootstrap interval
@@ -53,10 +56,17 @@ class Run:
     finished: bool = True  # summary.json says the run ended (not in progress, not interrupted)
     settings: tuple[tuple[str, str], ...] = ()  # its overrides: the rewarder's, the backbone's (agent.*), action repeat
     labelled: bool = False  # its label was given (a sweep's), not made from the method
+    random_return: float | None = None  # a random policy's mean return (None: recorded before otil kept it)
 
     @property
     def final(self) -> float:
         return float(self.returns[-1])
+
+    def score(self, ret: float | np.ndarray) -> Any:
+        """Normalised score of ``ret``: (R - R_random) / (R_expert - R_random), or None without an expert."""
+        from otil.train.scores import normalized_score
+
+        return normalized_score(ret, self.expert_return, self.random_return)
 
 
 def find_runs(paths: list[str]) -> list[Run]:
@@ -126,20 +136,30 @@ def _load(path: str) -> Run | None:
     return Run(path=path, env_id=args.get("env_id", "?"), method=label, seed=int(args.get("seed", 0)),
                frames=np.array([int(r["frame"]) for r in rows]), returns=np.array([float(r["eval_return"]) for r in rows]),
                expert_return=(cfg.get("demos") or {}).get("mean_return"), finished=finished,
-               settings=tuple(sorted((k, str(v)) for k, v in settings.items())), labelled=bool(cfg.get("label")))
+               settings=tuple(sorted((k, str(v)) for k, v in settings.items())), labelled=bool(cfg.get("label")),
+               random_return=(cfg.get("demos") or {}).get("random_return"))
 
 
-def mean_ci(x: np.ndarray, level: float = 0.90) -> tuple[np.ndarray, np.ndarray]:
-    """Mean over axis 0 and the half-width of its ``level`` Student-t confidence interval (0 for one seed)."""
-    from scipy import stats
+#: the interval of every band, bar and table entry: a 90% percentile bootstrap of the mean across seeds
+CI_NOTE = "90% bootstrap CI of the mean over seeds"
 
+
+def mean_ci(x: np.ndarray, level: float = 0.90, *, reps: int = 4000, seed: int = 0
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over axis 0 (seeds) and its ``level`` percentile-bootstrap interval (lo, hi); lo = hi = mean for one seed.
+
+    The seeds are resampled with replacement ``reps`` times (a fixed ``seed``: a report is reproducible);
+    the interval lies within the seeds' own range, so within the task's feasible returns.
+    """
     x = np.asarray(x, dtype=float)
     n = x.shape[0]
     mean = x.mean(0)
     if n < 2:
-        return mean, np.zeros_like(mean)
-    half = stats.t.ppf(0.5 + level / 2, n - 1) * x.std(0, ddof=1) / np.sqrt(n)
-    return mean, half
+        return mean, mean.copy(), mean.copy()
+    idx = np.random.default_rng(seed).integers(0, n, size=(reps, n))
+    means = x[idx].mean(1)
+    lo, hi = np.percentile(means, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    return mean, lo, hi
 
 
 def natural(text: str) -> list[Any]:
@@ -155,10 +175,11 @@ def group(runs: list[Run]) -> dict[tuple[str, str], list[Run]]:
 
 
 def frames_to(run: Run, fraction: float = 0.9) -> int | None:
-    """First evaluation frame with return >= fraction x expert return (None if never, or no expert)."""
-    if not run.expert_return:
+    """First evaluation frame with a normalised score >= ``fraction`` (None if never, or no expert)."""
+    scores = run.score(run.returns)
+    if scores is None:
         return None
-    hit = np.nonzero(run.returns >= fraction * run.expert_return)[0]
+    hit = np.nonzero(scores >= fraction)[0]
     return int(run.frames[hit[0]]) if len(hit) else None
 
 
@@ -167,16 +188,17 @@ def summarize(runs: list[Run]) -> list[dict[str, Any]]:
     rows = []
     for (env_id, method), rs in group(runs).items():
         finals = np.array([r.final for r in rs])
-        m, h = mean_ci(finals)
+        m, lo, hi = mean_ci(finals)
         row: dict[str, Any] = {"env_id": env_id, "method": method, "seeds": len(rs), "final_return": float(m),
-                               "final_return_ci": float(h), "frames": int(max(r.frames[-1] for r in rs)),
+                               "final_return_ci": [float(lo), float(hi)], "frames": int(max(r.frames[-1] for r in rs)),
                                "unfinished": sum(not r.finished for r in rs)}
-        expert = rs[0].expert_return
-        if expert:
-            nm, nh = mean_ci(finals / expert)
+        scores = [r.score(r.final) for r in rs]
+        if all(s is not None for s in scores):
+            nm, nlo, nhi = mean_ci(np.array(scores))
             hits = [frames_to(r) for r in rs]
             reached = [h_ for h_ in hits if h_ is not None]
-            row.update(expert_return=float(expert), normalized=float(nm), normalized_ci=float(nh),
+            row.update(expert_return=float(rs[0].expert_return), random_return=rs[0].random_return,
+                       normalized=float(nm), normalized_ci=[float(nlo), float(nhi)],
                        frames_to_90=hits, reached_90=f"{len(reached)}/{len(rs)}",
                        median_frames_to_90=float(np.median(reached)) if len(reached) == len(rs) else None)
         rows.append(row)
@@ -206,20 +228,19 @@ def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
                 continue
             n = min(len(r.frames) for r in rs)
             x = rs[0].frames[:n]
-            mean, half = mean_ci(np.stack([r.returns[:n] for r in rs]))
+            mean, lo, hi = mean_ci(np.stack([r.returns[:n] for r in rs]))
             ax.plot(x, mean, label=f"{method} ({len(rs)} seed{'s' if len(rs) > 1 else ''})")
-            ax.fill_between(x, mean - half, mean + half, alpha=0.25)
+            ax.fill_between(x, lo, hi, alpha=0.25)
             expert = expert or rs[0].expert_return
         if expert:
             ax.axhline(expert, color="k", ls="--", lw=1, label="expert")
         ax.set_title(task)
         ax.set_xlabel("frames")
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_tick))
-        ax.set_ylabel("episode return (true)")
-        if max(len(label) for label in ax.get_legend_handles_labels()[1]) > 28:
-            ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18))  # long labels: under the panel
-        else:
-            ax.legend(fontsize=8)
+        ax.set_ylabel(f"episode return (true)\nband: {CI_NOTE}", fontsize=9)
+        long = max(len(label) for label in ax.get_legend_handles_labels()[1]) > 28
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1 if long else 2,
+                  frameon=False)  # under the panel: a legend never covers a curve
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -230,7 +251,7 @@ def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
 
 
 def plot_normalized(runs: list[Run], path: str) -> str:
-    """Figure 7-12 style: final return / expert return per method and task, with 90% intervals."""
+    """Figure 7-12 style: normalised final return per method and task, with 90% bootstrap intervals."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -244,17 +265,18 @@ def plot_normalized(runs: list[Run], path: str) -> str:
     width = 0.8 / len(methods)
     fig, ax = plt.subplots(figsize=(max(4, 1.6 * len(tasks) * len(methods) ** 0.5), 3.6))
     for j, m in enumerate(methods):
-        xs, ys, es = [], [], []
+        xs, ys, lo, hi = [], [], [], []
         for i, t in enumerate(tasks):
             for r in rows:
                 if r["env_id"] == t and r["method"] == m:
                     xs.append(i + j * width)
                     ys.append(r["normalized"])
-                    es.append(r["normalized_ci"])
-        ax.bar(xs, ys, width, yerr=es, capsize=3, label=m)
+                    lo.append(r["normalized"] - r["normalized_ci"][0])
+                    hi.append(r["normalized_ci"][1] - r["normalized"])
+        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=m)
     ax.axhline(1.0, color="k", ls="--", lw=1)
     ax.set_xticks([i + width * (len(methods) - 1) / 2 for i in range(len(tasks))], tasks)
-    ax.set_ylabel("final return / expert return")
+    ax.set_ylabel(f"normalised final return\n(R - random) / (expert - random)\nbars: {CI_NOTE}", fontsize=8)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # beside the bars, never over them
     fig.tight_layout()
     fig.savefig(path, dpi=120, bbox_inches="tight")
@@ -262,14 +284,16 @@ def plot_normalized(runs: list[Run], path: str) -> str:
     return path
 
 
-def _pm(mean: float, half: float, digits: int, n: int) -> str:
-    """``mean ± half``; one seed has no interval, and "± 0.0" would read as certainty."""
-    return f"{mean:.{digits}f} ± {half:.{digits}f}" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
+def _pm(mean: float, ci: list[float], digits: int, n: int) -> str:
+    """``mean [lo, hi]``; one seed has no interval, and "[x, x]" would read as certainty."""
+    lo, hi = ci
+    return f"{mean:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]" if n > 1 else f"{mean:.{digits}f} (1 seed, no CI)"
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The summary table (what ``otil report`` prints and writes)."""
-    lines = ["| task | method | seeds | frames | final return (90% CI) | / expert | reached 90% | median frames to 90% |",
+    lines = ["| task | method | seeds | frames | final return (90% CI) | normalised (90% CI) | reached 0.9 | "
+             "median frames to 0.9 |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         norm = _pm(r["normalized"], r["normalized_ci"], 2, r["seeds"]) if "normalized" in r else "-"
@@ -304,7 +328,8 @@ def report(paths: list[str], out: str, *, partial: bool = False) -> dict[str, An
             f"{r.path} ({r.method}, seed {r.seed}, last evaluation at {r.frames[-1]} frames)" for r in left_out)
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("# otil report\n\nRuns: " + ", ".join(paths) + "\n\n" + table + "\n\n"
-                "Bands and ± are 90% Student-t confidence intervals across seeds.\n")
+                f"Intervals ([lo, hi]) and bands: {CI_NOTE} (percentile bootstrap). Normalised: "
+                "(R - R_random) / (R_expert - R_random).\n")
     files.append(os.path.join(out, "summary.md"))
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(rows, f, indent=2)
@@ -343,8 +368,9 @@ def aggregate(runs: list[Run], *, reps: int = 5000, seed: int = 0) -> list[dict[
     """Per method, over every task with an expert return: IQM of normalised final returns and its 95% CI."""
     scores: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in runs:
-        if r.expert_return:
-            scores[r.method][r.env_id].append(r.final / r.expert_return)
+        score = r.score(r.final)
+        if score is not None:
+            scores[r.method][r.env_id].append(score)
     rows = []
     for method, by_task in sorted(scores.items(), key=lambda kv: natural(kv[0])):
         per_task = [np.array(v) for _, v in sorted(by_task.items())]
@@ -369,7 +395,7 @@ def plot_aggregate(rows: list[dict[str, Any]], path: str, *, title: str | None =
         ax.plot([r["iqm"]], [i], "k|", ms=14)
     ax.set_yticks(range(len(rows)), [r["method"] for r in rows])
     ax.axvline(1.0, color="k", ls="--", lw=1)
-    ax.set_xlabel("IQM of final return / expert return (95% CI)")
+    ax.set_xlabel("IQM of the normalised final return (95% CI)")
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
@@ -467,11 +493,12 @@ def report_sweep(sweep_dir: str, out: str | None = None, *, partial: bool = Fals
         doc += [f"![normalised returns]({name}/normalized.png)\n", f"![IQM]({name}/iqm.png)\n"] if agg else []
         doc += [table + "\n"]
         if agg:
-            doc += ["Across tasks: interquartile mean of the expert-normalised final returns, 95% stratified "
+            doc += ["Across tasks: interquartile mean of the normalised final returns, 95% stratified "
                     "bootstrap interval.\n", markdown_aggregate(agg) + "\n"]
         files += gfiles
         result[name] = {"rows": rows, "aggregate": agg, "table": table, "files": gfiles}
-    doc.append("Curve bands and ± are 90% Student-t confidence intervals across seeds (as the paper's figures).\n")
+    doc.append(f"Curve bands and [lo, hi] intervals: {CI_NOTE} (percentile bootstrap); normalised returns are "
+               "(R - R_random) / (R_expert - R_random).\n")
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("\n".join(doc))
     with open(os.path.join(out, "summary.json"), "w") as f:

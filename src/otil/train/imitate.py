@@ -33,6 +33,7 @@ from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train.loop import LoopConfig, train, write_summary
 from otil.train.rundir import claim, prepare_new
+from otil.train.scores import normalized_score, random_return
 from otil.train.run import build, record_budget, resume_args, save_agent
 
 METHODS = (*PRESETS, "dac")
@@ -159,7 +160,7 @@ def imitate(
     training starts. ``env_kwargs`` go to :func:`otil.envs.make`. The run
     directory gets ``config.json`` (resolved config, otil version, demo
     identity), logs, checkpoints, ``agent.pt`` and ``summary.json`` (with the
-    expert's return and the normalised score). A directory that already holds
+    expert's return and the normalised score, :mod:`otil.train.scores`). A directory that already holds
     a run is refused unless ``resume`` (a finished run: nothing changes) or
     ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it.
     """
@@ -195,11 +196,17 @@ def imitate(
     with claim(out):
         if resume and os.path.exists(config_path):
             with open(config_path) as f:
-                if json.load(f)["demos"]["sha256"] != identity["sha256"]:
-                    raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
+                started = json.load(f)["demos"]
+            if started["sha256"] != identity["sha256"]:
+                raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
+            random = started.get("random_return")
         else:
             if not resume:
                 prepare_new(out, overwrite=overwrite, command="train")
+            random = demo_set.meta.get("random_return")
+            if random is None:  # measured once, for the normalised score, and kept in config.json
+                random = random_return(env_id, seed=seed + 20_000, env_kwargs=env_kwargs, obs=obs)
+            identity["random_return"] = float(random)
             with open(config_path, "w") as f:
                 json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method,
                            "obs": obs, "setting": setting, "agent": name, "agent_config": asdict(agent_config),
@@ -209,9 +216,9 @@ def imitate(
                         on_resume=lambda: record_budget(out, frames))
         if hasattr(rewarder, "non_converged"):  # solves that stopped at max_iter (the rewarder warned once)
             summary["non_converged_solves"] = int(rewarder.non_converged)
-        summary["expert_return"] = expert_return
+        summary["expert_return"], summary["random_return"] = expert_return, random
         if summary.get("final_eval_return") is not None:
-            summary["normalized_return"] = summary["final_eval_return"] / expert_return if expert_return else None
+            summary["normalized_return"] = normalized_score(summary["final_eval_return"], expert_return, random)
         write_summary(out, {k: v for k, v in summary.items() if k != "already_finished"})
         save_agent(agent, out, summary)
     return summary

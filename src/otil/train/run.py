@@ -18,6 +18,7 @@ from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train.loop import LoopConfig, train
 from otil.train.rundir import claim, prepare_new
+from otil.train.scores import normalized_score, random_return
 
 
 def _agent_config(cls: type, overrides: dict[str, Any]) -> Any:
@@ -243,10 +244,10 @@ def evaluate_run(run_dir: str, *, episodes: int = 10, seed: int = 20_000, video:
         returns.append(evaluate(env, agent, 1, 10**9, video=video if i == 0 else None))
     out = {"run": run_dir, "env_id": cfg["args"]["env_id"], "episodes": episodes, "returns": returns,
            "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)), "video": video}
-    expert = (cfg.get("demos") or {}).get("mean_return")
-    if expert:
-        out["expert_return"] = expert
-        out["normalized_return"] = out["mean_return"] / expert
+    demos = cfg.get("demos") or {}
+    if demos.get("mean_return") is not None:
+        out["expert_return"], out["random_return"] = demos["mean_return"], demos.get("random_return")
+        out["normalized_return"] = normalized_score(out["mean_return"], demos["mean_return"], demos.get("random_return"))
     return out
 
 
@@ -300,7 +301,10 @@ def make_demos(*, expert: str, out: str, num_demos: int = 10, seed: int = 1000, 
     space = env.action_space
     action_space = ({"kind": "discrete", "n": int(space.n)} if hasattr(space, "n") else
                     {"kind": "box", "shape": list(space.shape), "low": -1.0, "high": 1.0})
+    random = random_return(env_id, episodes=10, seed=seed + 50_000, env_kwargs=run_env_kwargs(cfg["args"]),
+                           obs=kind)  # for normalised scores: (R - R_random) / (R_expert - R_random)
     save_demos(out, env_id=env_id, states=None if atari else states, actions=actions, rewards=rewards,
+               random_return=random,
                action_repeat=int(getattr(env, "action_repeat", 1)),
                pixels=frames if pixels else None, action_space=action_space,
                made_by={"command": "otil demos", "expert": os.path.abspath(expert), "seed": seed,
