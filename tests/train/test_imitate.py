@@ -103,11 +103,14 @@ def test_eval_scores_a_saved_agent_and_writes_a_video(tmp_path):
     assert len(res["returns"]) == 2 and 0 <= random < 200 < expert
     assert res["normalized_return"] == pytest.approx((res["mean_return"] - random) / (expert - random))
     assert os.path.getsize(video) > 1000
-    import cv2
+    import imageio_ffmpeg
 
-    cap = cv2.VideoCapture(video)
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    assert n == 501 and int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 84  # reset frame + 500 steps
+    reader = imageio_ffmpeg.read_frames(video)
+    meta = next(reader)
+    n = sum(1 for _ in reader)
+    # H.264 in yuv420p (what browsers and notebooks play), rendered at 256 px, reset frame + 500 steps
+    assert meta["codec"].startswith("h264") and "yuv420p" in meta["pix_fmt"] and meta["size"] == (256, 256)
+    assert n == 501
 
 
 def test_report_draws_curves_and_a_table(tmp_path, capsys):

@@ -90,9 +90,10 @@ class DMCEnv(gym.Env):
         self._frames: deque[np.ndarray] = deque(maxlen=frame_stack)
         self.render_mode = "rgb_array"
 
-    def render(self) -> np.ndarray:
-        """The current frame, (size, size, 3) uint8."""
-        return self._env.physics.render(self.size, self.size, camera_id=self.camera)
+    def render(self, size: int | None = None) -> np.ndarray:
+        """The current frame, (size, size, 3) uint8 (default: the observation size)."""
+        side = size or self.size
+        return self._env.physics.render(side, side, camera_id=self.camera)
 
     def _frame(self) -> np.ndarray:
         return np.ascontiguousarray(self.render().transpose(2, 0, 1))

@@ -41,7 +41,7 @@ from tqdm import tqdm
 
 from otil.data.replay import ReplayBuffer
 from otil.train import checkpoint as ckpt
-from otil.train.video import write_video
+from otil.train.video import VIDEO_SIZE, write_video
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 TIME_KEYS = ("act", "env", "update", "rewarder", "eval")
@@ -90,8 +90,13 @@ class CSVLog:
 
 
 def _frame(env: Any, obs: np.ndarray) -> np.ndarray:
-    """The environment's rendering, or the newest frame of a pixel observation (Atari's grey 84 x 84)."""
-    img = env.render() if getattr(env, "render_mode", None) == "rgb_array" else None
+    """The environment's rendering (DMC at VIDEO_SIZE), or the newest frame of a pixel observation (Atari's grey)."""
+    img = None
+    if getattr(env, "render_mode", None) == "rgb_array":
+        try:
+            img = env.render(size=VIDEO_SIZE)
+        except TypeError:  # a renderer without a size
+            img = env.render()
     return np.asarray(img) if img is not None else np.asarray(obs)[-1]
 
 

@@ -1,4 +1,12 @@
-"""mp4 videos of evaluation episodes, written with OpenCV's bundled FFmpeg (no extra dependency)."""
+"""mp4 videos of evaluation episodes: H.264 (yuv420p), which browsers, VS Code and notebooks play.
+
+Frames are encoded by the ffmpeg binary that the ``imageio-ffmpeg`` package
+bundles (part of the ``dmc`` and ``atari`` extras); OpenCV's own writer only
+offers MPEG-4 Part 2 ("mp4v"), which those players refuse. Frames smaller
+than :data:`MIN_SIZE` pixels (an 84 x 84 observation) are enlarged by pixel
+repetition so a person can judge the behaviour; environments that can render
+at a size (DMC) are asked for :data:`VIDEO_SIZE` directly.
+"""
 
 from __future__ import annotations
 
@@ -7,27 +15,42 @@ from collections.abc import Sequence
 
 import numpy as np
 
+VIDEO_SIZE = 256  # render size requested from environments that take one (DMC)
+MIN_SIZE = 256  # smaller frames are enlarged by an integer factor to at least this
+
+
+def _rgb(frame: np.ndarray) -> np.ndarray:
+    f = np.asarray(frame)
+    if f.ndim == 2:
+        f = np.repeat(f[:, :, None], 3, axis=2)
+    scale = -(-MIN_SIZE // max(f.shape[:2]))  # ceil
+    if scale > 1:
+        f = f.repeat(scale, axis=0).repeat(scale, axis=1)
+    h, w = f.shape[:2]
+    return np.ascontiguousarray(f[: h - h % 2, : w - w % 2])  # yuv420p needs even sides
+
 
 def write_video(path: str, frames: Sequence[np.ndarray], *, fps: int = 30) -> str:
-    """Write RGB frames ``(H, W, 3)`` (or grey ``(H, W)``) uint8 to an mp4 file; returns the path."""
+    """Write RGB frames ``(H, W, 3)`` (or grey ``(H, W)``) uint8 to an H.264 mp4 file; returns the path."""
     try:
-        import cv2
-    except ImportError as exc:  # pragma: no cover - opencv ships with the dmc/atari extras
-        raise ImportError("videos need OpenCV: pip install 'otil[dmc]' (opencv-python-headless)") from exc
+        import imageio_ffmpeg
+    except ImportError as exc:
+        raise ImportError("videos need imageio-ffmpeg: pip install 'otil[dmc]' (or pip install imageio-ffmpeg)") from exc
     if len(frames) == 0:
         raise ValueError("no frames to write")
     first = np.asarray(frames[0])
     if first.dtype != np.uint8 or first.ndim not in (2, 3):
         raise ValueError(f"frames must be uint8 (H, W, 3) or (H, W), got {first.dtype} {first.shape}")
-    h, w = first.shape[:2]
+    h, w = _rgb(first).shape[:2]
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = f"{path}.tmp.mp4"
-    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-    if not writer.isOpened():  # pragma: no cover - an OpenCV build without FFmpeg
-        raise RuntimeError("OpenCV cannot write mp4 here (built without FFmpeg)")
-    for f in frames:
-        f = np.asarray(f)
-        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR) if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    writer.release()
+    writer = imageio_ffmpeg.write_frames(tmp, (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+                                         macro_block_size=2, quality=7, ffmpeg_log_level="error")
+    writer.send(None)  # start the encoder
+    try:
+        for f in frames:
+            writer.send(_rgb(f))
+    finally:
+        writer.close()
     os.replace(tmp, path)
     return path
