@@ -176,6 +176,10 @@ REWARD_FLAGS = {
     "eps-mode": ("eps_mode", str, "absolute (default) or relative: what sinkhorn's eps is relative to; relative "
                  "suits the euclidean cost, whose scale varies by task (10-18 on DMC states)"),
     "num-demos": ("num_demos", int, "use only the first N demos"),
+    "embedding": ("embedding", str, "pixels: conv (the RL encoder's conv features) or trunk (encoder + the actor's "
+                  "trunk to 50-d, as ROT; OTIL's default from DMC pixels)"),
+    "sync-steps": ("sync_steps", int, "target-encoder sync period in agent steps (OTIL from DMC pixels: 10000, as "
+                   "ROT); 0: every --sync-every episodes"),
     "sync-every": ("update_every", int, "P: episodes between target-encoder syncs / agent-statistics refreshes"),
     "subsample": ("subsample", int, "concat aggregate: keep every k-th demo step"),
     "max-iter": ("max_iter", int, "solver iteration cap"),

@@ -52,3 +52,34 @@ def test_dqn_atari_smoke(tmp_path):
     s = rl(env_id="atari:Breakout", out=str(tmp_path), frames=4000, hidden_dim=32, seed_frames=1000,
            eval_every=100_000, eval_episodes=1, progress=False, env_kwargs={"max_episode_frames": 4000})
     assert s["frames"] == 4000 and "q_loss" in s["last_metrics"]
+
+
+def test_otil_from_dmc_pixels_embeds_with_the_actor_trunk_and_syncs_by_agent_steps():
+    from otil.agents import DrQv2, DrQv2Config
+    from otil.train.imitate import LoopRewarder, make_method_rewarder
+
+    rng = np.random.default_rng(0)
+    from otil.data.demos import DemoSet
+
+    frames = [rng.integers(0, 255, size=(20, 9, 84, 84), dtype=np.uint8) for _ in range(2)]
+    demos = DemoSet(observations=frames, actions=[np.zeros((19, 1))] * 2, rewards=[np.zeros(19)] * 2, obs="pixels")
+    agent = DrQv2(obs_shape=(9, 84, 84), action_dim=1, config=DrQv2Config(hidden_dim=8, feature_dim=50), seed=0)
+    episode = rng.integers(0, 255, size=(6, 9, 84, 84), dtype=np.uint8)
+    r = make_method_rewarder("otil", demos, agent=agent, setting="pixels", device="cpu", seed=0)
+    assert r.config.embedding == "trunk" and r.config.sync_steps == 10_000  # ROT's choices
+    assert r.preprocessor.transform(episode).shape == (6, 50)  # Table 2's feature dim, not 39,200 conv features
+    conv = make_method_rewarder("otil", demos, agent=agent, setting="pixels", device="cpu", seed=0,
+                                overrides={"embedding": "conv", "sync_steps": 0, "update_every": 2})
+    assert conv.preprocessor.transform(episode).shape == (6, 39_200)
+    loop = LoopRewarder(rewarder=make_method_rewarder("otil", demos, agent=agent, setting="pixels",
+                                                      device="cpu", seed=0, overrides={"sync_steps": 10}),
+                        agent=agent)
+    versions = []
+    for _ in range(4):  # 6 steps per episode: syncs after 12 and 24 steps, not after every episode
+        loop(episode)
+        versions.append(loop.rewarder.preprocessor.version)
+    assert versions == [1, 2, 2, 3]
+    episodic = LoopRewarder(rewarder=conv, agent=agent)
+    for _ in range(4):
+        episodic(episode)
+    assert episodic.rewarder.preprocessor.version == 1 + 2  # every P = 2 episodes

@@ -26,10 +26,13 @@ from otil.rewards.aggregate import AGGREGATES
 from otil.rewards.costs import COSTS
 from otil.rewards.errors import RewarderInputError
 from otil.rewards.preprocess import PREPROCESSORS
-from otil.rewards.rewarder import EPS_MODES, GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays
+from otil.rewards.rewarder import EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays
 from otil.rewards.squash import SQUASHES
 
 PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
+
+#: ROT's target-encoder sync period (agent steps), the default of OTIL from DMC pixels
+ROT_SYNC_STEPS = 10_000
 
 #: reward scale alpha of Table 2, by setting
 SCALES = {"states": 10.0, "pixels": 200.0, "atari": 1000.0}
@@ -38,7 +41,7 @@ SCALES = {"states": 10.0, "pixels": 200.0, "atari": 1000.0}
 OVERRIDE_TYPES: dict[str, type] = {
     "preprocessor": str, "cost": str, "solver": str, "squash": str, "aggregate": str, "top_k": int, "scale": float,
     "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int, "max_iter": int, "tol": float,
-    "eps_mode": str,
+    "eps_mode": str, "embedding": str, "sync_steps": int,
 }
 OVERRIDES = tuple(OVERRIDE_TYPES)
 
@@ -47,7 +50,7 @@ OVERRIDES = tuple(OVERRIDE_TYPES)
 RANGES: dict[str, tuple[float, float]] = {
     "scale": (1e-6, 1e6), "beta": (1e-6, 1e4), "eps": (1e-4, 1e3), "tol": (1e-9, 1.0),
     "top_k": (1, 10**6), "num_demos": (1, 10**6), "update_every": (1, 10**9), "subsample": (1, 10**6),
-    "max_iter": (1, 10**7),
+    "max_iter": (1, 10**7), "sync_steps": (0, 10**9),
 }
 
 _CHOICES = {
@@ -57,6 +60,7 @@ _CHOICES = {
     "squash": SQUASHES,
     "aggregate": AGGREGATES,
     "eps_mode": EPS_MODES,
+    "embedding": EMBEDDINGS,
 }
 
 
@@ -68,10 +72,14 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
     if setting not in SCALES:
         raise RewarderInputError(f"unknown setting {setting!r}; valid: {', '.join(SCALES)}")
     common = dict(scale=SCALES[setting], beta=5.0, eps=None, top_k=1, num_demos=None, update_every=1,
-                  subsample=None, max_iter=None, tol=None, squash="linear", eps_mode="absolute")
+                  subsample=None, max_iter=None, tol=None, squash="linear", eps_mode="absolute", embedding="conv",
+                  sync_steps=0)
     if preset == "otil":
-        return {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize",
-                "cost": "cosine", "solver": "sinkhorn", "aggregate": "topk", "top_k": 1 if pixels else 3}
+        out = {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize",
+               "cost": "cosine", "solver": "sinkhorn", "aggregate": "topk", "top_k": 1 if pixels else 3}
+        if pixels and setting != "atari":  # DMC pixels: embed and sync as ROT does (DrQ-v2's actor trunk)
+            out.update(embedding="trunk", sync_steps=ROT_SYNC_STEPS)
+        return out
     if preset == "pwil":
         return {**common, "preprocessor": "expert_standardize", "cost": "euclidean", "solver": "greedy",
                 "squash": "exp", "scale": 5.0, "beta": 5.0, "aggregate": "concat"}
@@ -100,6 +108,8 @@ def resolve_config(preset: str, *, pixels: bool, setting: str | None = None,
             continue
         if name in _CHOICES and value not in _CHOICES[name]:
             raise RewarderInputError(f"unknown {name} {value!r}; valid: {', '.join(_CHOICES[name])}")
+        if name == "sync_steps" and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+            raise RewarderInputError(f"sync_steps must be an integer >= 0 (0: every update_every episodes), got {value!r}")
         if name in ("top_k", "num_demos", "update_every", "subsample", "max_iter"):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise RewarderInputError(f"{name} must be an integer >= 1, got {value!r}")

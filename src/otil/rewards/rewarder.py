@@ -48,6 +48,8 @@ SOLVERS = ("sinkhorn", "emd", "greedy", "gw", "gdtw", "soft_dtw", "dtw", "identi
 LINEAR_SOLVERS = ("sinkhorn", "emd", "greedy", "soft_dtw", "dtw", "identity")
 GROMOV_SOLVERS = ("gw", "gdtw")
 _PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")  # alignments that are not unit-mass couplings
+#: what pixels are embedded with by the encoder-based preprocessors (see RewarderConfig.embedding)
+EMBEDDINGS = ("conv", "trunk")
 #: what Sinkhorn's eps is relative to: absolute (as POT's reg), or relative (times the largest cost of the batch)
 EPS_MODES = ("absolute", "relative")
 
@@ -86,6 +88,13 @@ class RewarderConfig:
     """solver iteration cap; None: solver default"""
     tol: float | None = None
     """solver tolerance (sinkhorn: marginal error); None: solver default"""
+    embedding: str = "conv"
+    """what the encoder-based preprocessors embed pixels with: conv (the RL encoder's conv features, 39,200-d
+    at 84 x 84) or trunk (encoder then the actor's trunk, Linear-LayerNorm-Tanh to Table 2's feature dim 50, as
+    ROT embeds); agents without an actor trunk (DQN) use conv"""
+    sync_steps: int = 0
+    """target-encoder sync period in agent steps (checked at episode ends; ROT: 10,000); 0: every
+    update_every (P) episodes, Eq. (10)"""
     eps_mode: str = "absolute"
     """sinkhorn's eps: absolute (POT's reg; the paper's 0.01 on the cosine cost, which lies in [0, 2]) or
     relative (eps times the largest cost of the episode's batch, for unbounded costs such as euclidean)"""
@@ -317,6 +326,7 @@ __all__ = [
     "GROMOV_SOLVERS",
     "PREPROCESSORS",
     "ConvergenceWarning",
+    "EMBEDDINGS",
     "EPS_MODES",
     "Rewarder",
     "RewarderConfig",

@@ -28,7 +28,7 @@ import torch
 from otil import __version__
 from otil.data import load_demos
 from otil.data.demos import DemoError, DemoSet, file_sha256
-from otil.rewards import OVERRIDES, PRESETS, make_rewarder
+from otil.rewards import OVERRIDES, PRESETS, make_rewarder, resolve_config
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train.loop import LoopConfig, train, write_summary
@@ -42,28 +42,36 @@ METHODS = (*PRESETS, "dac")
 class LoopRewarder:
     """A rewarder as Algorithm 1 calls it: rewards at episode end, plus the rewarder's own upkeep.
 
-    - ``target_encoder`` preprocessors: ``sync(agent.encoder)`` every
-      ``config.update_every`` (P) episodes, after the episode's rewards.
+    - ``target_encoder`` preprocessors: ``sync`` of the agent's embedder (:func:`embedder`) every
+      ``config.update_every`` (P) episodes, or every ``config.sync_steps`` agent steps when set
+      (checked at episode ends, after the episode's rewards).
     - ``discriminator`` (SIL): one adversarial step on the episode.
     - DAC: ``update_step`` trains the discriminator on replay after each agent update.
     """
 
     def __init__(self, *, rewarder: Any, agent: Any) -> None:
         self.rewarder, self.agent = rewarder, agent
-        self.episodes = 0
+        self.episodes = self.steps = self.synced_at = 0
         self.metrics: dict[str, float] = {}
-        pre = getattr(getattr(rewarder, "config", None), "preprocessor", None)
+        config = getattr(rewarder, "config", None)
+        pre = getattr(config, "preprocessor", None)
         self.syncs = pre == "target_encoder"
         self.adversarial = pre == "discriminator"
-        self.period = int(getattr(getattr(rewarder, "config", None), "update_every", 1) or 1)
+        self.period = int(getattr(config, "update_every", 1) or 1)
+        self.sync_steps = getattr(config, "sync_steps", None)
+        self.embedder = embedder(agent, getattr(config, "embedding", "conv")) if self.syncs else None
         if hasattr(rewarder, "update_step"):
             self.update_step = rewarder.update_step
 
     def __call__(self, next_obs: np.ndarray) -> np.ndarray:
         rewards = self.rewarder(next_obs)
         self.episodes += 1
-        if self.syncs and self.episodes % self.period == 0:
-            self.rewarder.sync(self.agent.encoder)
+        self.steps += len(next_obs)
+        due = (self.steps - self.synced_at >= self.sync_steps if self.sync_steps
+               else self.episodes % self.period == 0)
+        if self.syncs and due:
+            self.rewarder.sync(self.embedder)
+            self.synced_at = self.steps
         info = getattr(self.rewarder, "last_info", {})
         self.metrics = {k: float(v) for k, v in info.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         if self.adversarial:
@@ -71,11 +79,23 @@ class LoopRewarder:
         return rewards
 
     def state_dict(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "rewarder": self.rewarder.state_dict()}
+        return {"episodes": self.episodes, "steps": self.steps, "synced_at": self.synced_at,
+                "rewarder": self.rewarder.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.episodes = int(state["episodes"])
+        self.steps, self.synced_at = int(state.get("steps", 0)), int(state.get("synced_at", 0))
         self.rewarder.load_state_dict(state["rewarder"])  # holds the target encoder as of the last sync
+
+
+def embedder(agent: Any, embedding: str) -> Any:
+    """The module an encoder-based rewarder embeds with: the agent's encoder (``conv``), or the encoder
+    followed by its actor's trunk (``trunk``: DrQ-v2's Linear-LayerNorm-Tanh to the feature dim, as ROT
+    embeds). An agent without an actor trunk (DQN) embeds with its encoder."""
+    trunk = getattr(getattr(agent, "actor", None), "trunk", None)
+    if embedding == "trunk" and trunk is not None and getattr(agent, "pixels", True):
+        return torch.nn.Sequential(agent.encoder, trunk)
+    return agent.encoder
 
 
 def setting_of(env_id: str, obs: str) -> str:
@@ -108,8 +128,9 @@ def make_method_rewarder(
     pre = overrides.get("preprocessor")
     pixels = demos.observations[0].ndim == 4
     wants_encoder = pre in ("target_encoder", "encoder", "random_encoder") or (pre is None and method == "otil" and pixels)
-    return make_rewarder(method, demos, encoder=agent.encoder if wants_encoder else None, setting=setting,
-                         device=device, seed=seed, **overrides)
+    embedding = resolve_config(method, pixels=pixels, setting=setting, overrides=overrides)["embedding"]
+    return make_rewarder(method, demos, encoder=embedder(agent, embedding) if wants_encoder else None,
+                         setting=setting, device=device, seed=seed, **overrides)
 
 
 def _frame_stack(env: Any, env_id: str, obs: str) -> int:
