@@ -203,6 +203,10 @@ def _train(args: argparse.Namespace) -> int:
         agent.update(_agent_pairs(args.agent, "train"))
         reward = {name: getattr(args, flag.replace("-", "_")) for flag, (name, _, _) in REWARD_FLAGS.items()
                   if getattr(args, flag.replace("-", "_")) is not None}
+        if args.dac:
+            if args.method != "dac":
+                raise ValueError(f"--dac sets DAC's discriminator; the method is {args.method} (add --method dac)")
+            reward.update(_agent_pairs(args.dac, "train"))
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
                           frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes,
@@ -489,6 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--batch-size", type=int, help="mini-batch size (paper 256)")
     ag.add_argument("--seed-frames", type=int, help="random-action frames before learning (paper 12000)")
     ag.add_argument("--agent", action="append", metavar="KEY=VALUE", help="any other backbone setting, e.g. tau=0.005")
+    ag.add_argument("--dac", action="append", metavar="KEY=VALUE",
+                    help="--method dac: a discriminator setting: grad_penalty (Table 2: 10), lr (1e-4), batch_size "
+                    "(256), update_every (2), hidden (256); quadruped from states: lr 5e-5, batch 512 (Table 2)")
     rw = tr.add_argument_group("rewarder overrides (Table 1; default: the method's preset)")
     for flag, (_, typ, help_) in REWARD_FLAGS.items():
         rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)

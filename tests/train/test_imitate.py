@@ -304,3 +304,33 @@ def test_cli_backbone_choices_are_the_backbones():
     from otil.train.run import BACKBONES
 
     assert sorted(BACKBONE_CHOICES) == sorted(b for bs in BACKBONES.values() for b in bs)
+
+
+def test_dac_settings_are_overrides_and_table2_quadruped_exceptions_apply(tmp_path, capsys):
+    from otil.data import load_demos
+    from otil.train import table2
+    from otil.train.imitate import make_method_rewarder
+
+    demos = load_demos(SHIPPED_DEMOS)
+    dac = make_method_rewarder("dac", demos, agent=None, setting="states", device="cpu", seed=0,
+                               overrides={"lr": 3e-4, "grad_penalty": 5.0})
+    assert dac.config["lr"] == 3e-4 and dac.config["grad_penalty"] == 5.0 and dac.config["batch_size"] == 256
+    quad = make_method_rewarder("dac", demos, agent=None, setting="states", device="cpu", seed=0,
+                                env_id="dmc:quadruped_run")
+    assert quad.config["lr"] == 5e-5 and quad.config["batch_size"] == 512  # Table 2, state-based quadruped
+    assert make_method_rewarder("dac", demos, agent=None, setting="states", device="cpu", seed=0,
+                                env_id="dmc:quadruped_run", overrides={"lr": 1e-3}).config["lr"] == 1e-3
+    assert table2.agent_defaults("dmc:quadruped_run", "pixels") == {"std_schedule_steps": 1_000_000}
+    assert table2.replay_capacity("dmc:quadruped_run", "pixels", 150_000) == 1_000_000
+    assert table2.replay_capacity("dmc:walker_walk", "pixels", 150_000) == 150_000
+    with pytest.raises(RewarderInputError, match="dac takes grad_penalty, lr"):
+        make_method_rewarder("dac", demos, agent=None, setting="states", device="cpu", seed=0,
+                             overrides={"momentum": 0.9})
+    out = str(tmp_path / "dac")
+    assert main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--out", out, "--method", "dac", "--frames", "1000",
+                 "--hidden-dim", "32", "--seed-frames", "500", "--eval-every", "1000", "--eval-episodes", "1",
+                 "--dac", "lr=3e-4", "--dac", "grad_penalty=5", "--no-progress"]) == 0
+    cfg = json.load(open(os.path.join(out, "config.json")))
+    assert cfg["rewarder"]["lr"] == 3e-4 and cfg["rewarder"]["grad_penalty"] == 5.0
+    assert main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--out", str(tmp_path / "x"), "--dac", "lr=1"]) == 2
+    assert "add --method dac" in capsys.readouterr().err

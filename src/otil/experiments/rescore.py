@@ -124,7 +124,8 @@ def replay_episodes(replay: dict[str, Any], lengths: list[int]) -> list[np.ndarr
 def _run_rewarder_variant(cfg: dict[str, Any]) -> Variant | None:
     r = cfg.get("rewarder") or {}
     if cfg.get("method") == "dac" and r.get("method") == "dac":
-        return Variant(label="dac (the run's)", preset="dac")
+        return Variant(label="dac (the run's)", preset="dac",
+                       overrides=dict((cfg.get("args") or {}).get("reward_overrides") or {}))
     if "preset" not in r:
         return None
     return Variant(label=f"{r['preset']} (the run's)", preset=r["preset"],
@@ -257,7 +258,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     for v in variants:
         # as otil train builds it; no agent: the encoder preprocessors were refused above
         rewarder = make_method_rewarder(v.preset, demo_set, agent=None, setting=setting, device=device,
-                                        seed=seed, overrides=v.overrides)
+                                        seed=seed, overrides=v.overrides, env_id=cfg["args"]["env_id"])
         if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])
         t0 = time.perf_counter()

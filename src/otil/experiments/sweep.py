@@ -109,10 +109,11 @@ def grid_key(key: str) -> str:
     """A grid key as the parameter it sets: ``env`` -> ``env_id``, ``top-k`` -> ``top_k``, ``agent.tau`` kept."""
     k = key.strip().replace("-", "_")
     k = _ALIASES.get(k, k)
-    if k in RUN_KEYS or k in OVERRIDES or k in AGENT_KEYS or (k.startswith("agent.") and len(k) > 6):
+    if k in RUN_KEYS or k in OVERRIDES or k in AGENT_KEYS or (k.startswith(("agent.", "dac.")) and len(k) > 6):
         return k
     raise SweepError(f"unknown grid key {key!r}; valid: env, {', '.join(RUN_KEYS[1:])}, any rewarder override "
-                     f"({', '.join(OVERRIDES)}), {', '.join(AGENT_KEYS)}, or agent.NAME for another backbone setting")
+                     f"({', '.join(OVERRIDES)}), {', '.join(AGENT_KEYS)}, agent.NAME for another backbone setting, "
+                     "or dac.NAME for DAC's discriminator")
 
 
 def parse_grid(items: list[str]) -> dict[str, list[Any]]:
@@ -127,8 +128,8 @@ def parse_grid(items: list[str]) -> dict[str, list[Any]]:
 
 
 def _apply(params: dict[str, Any], key: str, value: Any) -> None:
-    if key in OVERRIDES:
-        params.setdefault("reward_overrides", {})[key] = value
+    if key in OVERRIDES or key.startswith("dac."):
+        params.setdefault("reward_overrides", {})[key.removeprefix("dac.")] = value
     elif key in AGENT_KEYS or key.startswith("agent."):
         params.setdefault("agent_overrides", {})[key.removeprefix("agent.")] = value
     else:
@@ -226,8 +227,12 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
     if method not in METHODS:
         raise SweepError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     if method == "dac":
-        if p["reward_overrides"]:
-            raise SweepError(f"rewarder override(s) {', '.join(sorted(p['reward_overrides']))} do not apply to dac")
+        from otil.train.imitate import check_dac_overrides
+
+        try:
+            check_dac_overrides(p["reward_overrides"])
+        except RewarderInputError as exc:
+            raise SweepError(f"dac on {env_id}: {exc}") from exc
     else:
         setting = setting_of(env_id, p["obs"])
         pixels = p["obs"] == "pixels"

@@ -47,8 +47,13 @@ class DACRewarder:
     ) -> None:
         if not grad_penalty >= 0:
             raise RewarderInputError(f"grad_penalty must be >= 0, got {grad_penalty!r}")
-        if batch_size < 1 or update_every < 1:
-            raise RewarderInputError("batch_size and update_every must be >= 1")
+        for name, value in (("batch_size", batch_size), ("update_every", update_every), ("hidden", hidden)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise RewarderInputError(f"dac {name} must be an integer >= 1, got {value!r}")
+        if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0 < lr <= 1:
+            raise RewarderInputError(f"dac lr must be a number in (0, 1], got {lr!r}")
+        if grad_penalty > 1e6:
+            raise RewarderInputError(f"dac grad_penalty must be in [0, 1e6], got {grad_penalty!r}")
         arrays = _demo_arrays(demos)
         self.obs_shape = tuple(arrays[0].shape[1:])
         self.device = torch.device(device)

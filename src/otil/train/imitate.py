@@ -31,12 +31,24 @@ from otil.data.demos import DemoError, DemoSet, file_sha256
 from otil.rewards import OVERRIDES, PRESETS, make_rewarder, resolve_config
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
+from otil.train import table2
 from otil.train.loop import LoopConfig, train, write_summary
 from otil.train.rundir import claim, prepare_new
 from otil.train.scores import normalized_score, random_return
 from otil.train.run import build, record_budget, resume_args, save_agent
 
 METHODS = (*PRESETS, "dac")
+#: the settings of DAC's discriminator an override may set (``--dac KEY=VALUE``; grid key ``dac.KEY``)
+DAC_KEYS = ("grad_penalty", "lr", "batch_size", "update_every", "hidden")
+
+
+def check_dac_overrides(overrides: dict[str, Any]) -> None:
+    """DAC takes its discriminator's settings, not the OT rewarder's overrides."""
+    unknown = sorted(set(overrides) - set(DAC_KEYS))
+    if unknown:
+        raise RewarderInputError(
+            f"override(s) {', '.join(unknown)} do not apply to dac (a discriminator reward, not an OT rewarder; "
+            f"they apply to {', '.join(PRESETS)}); dac takes {', '.join(DAC_KEYS)} (--dac KEY=VALUE)")
 
 
 class LoopRewarder:
@@ -113,18 +125,21 @@ def demo_identity(path: str, demos: DemoSet) -> dict[str, Any]:
 
 def make_method_rewarder(
     method: str, demos: DemoSet, *, agent: Any, setting: str, device: str, seed: int,
-    overrides: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None, env_id: str | None = None,
 ) -> Any:
-    """The rewarder of ``method`` (``METHODS``) on ``demos``, wired to ``agent``'s encoder where it needs one."""
+    """The rewarder of ``method`` (``METHODS``) on ``demos``, wired to ``agent``'s encoder where it needs one.
+
+    DAC's ``overrides`` are its discriminator's settings (:data:`DAC_KEYS`), on top of Table 2's
+    per-task defaults for ``env_id`` (:func:`otil.train.table2.dac_defaults`).
+    """
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     if method == "dac":
-        if overrides:
-            raise RewarderInputError(
-                f"reward override(s) {', '.join(sorted(overrides))} do not apply to dac (a discriminator reward, "
-                f"not an OT rewarder); they apply to {', '.join(PRESETS)}")
-        return DACRewarder(demos=demos, device=device, seed=seed)
+        check_dac_overrides(overrides)
+        kind = "pixels" if demos.observations[0].ndim == 4 else "states"
+        return DACRewarder(demos=demos, device=device, seed=seed,
+                           **{**(table2.dac_defaults(env_id, kind) if env_id else {}), **overrides})
     pre = overrides.get("preprocessor")
     pixels = demos.observations[0].ndim == 4
     wants_encoder = pre in ("target_encoder", "encoder", "random_encoder") or (pre is None and method == "otil" and pixels)
@@ -188,7 +203,9 @@ def imitate(
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     unknown = sorted(set(reward_overrides or {}) - set(OVERRIDES))
-    if unknown:
+    if method == "dac":
+        check_dac_overrides(reward_overrides or {})
+    elif unknown:
         raise RewarderInputError(f"unknown reward override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
     obs = obs or ("pixels" if env_id.startswith("atari:") else "states")
     np.random.seed(seed)
@@ -201,7 +218,7 @@ def imitate(
                           action_repeat=int(getattr(env, "action_repeat", 1)))
     check_demos(demo_set, env, obs)
     setting = setting_of(env_id, obs)
-    rewarder = make_method_rewarder(method, demo_set, agent=agent, setting=setting, device=device, seed=seed,
+    rewarder = make_method_rewarder(method, demo_set, agent=agent, setting=setting, device=device, seed=seed, env_id=env_id,
                                     overrides=reward_overrides)
     loop = LoopConfig(frames=frames, eval_every=eval_every, eval_episodes=eval_episodes, seed=seed,
                       checkpoint_every=checkpoint_every, video=video)

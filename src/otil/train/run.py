@@ -16,6 +16,7 @@ from otil.data import PixelReplayBuffer, ReplayBuffer
 from otil.device import check_device
 from otil.envs import make
 from otil.train import checkpoint as ckpt
+from otil.train import table2
 from otil.train.loop import LoopConfig, train
 from otil.train.rundir import claim, prepare_new
 from otil.train.scores import normalized_score, random_return
@@ -57,7 +58,8 @@ def build(
     States with a continuous action space: SAC (or ``backbone="ddpg"``: DrQ-v2's
     DDPG on states, noise std linear(1, 0.1) over 1M agent steps (2M frames at repeat 2) as Table 2 lists for
     states; n-step 1). Pixels with continuous actions (DMC): DrQ-v2 with a
-    frame-once replay, n-step 3, buffer 150000. Discrete actions (Atari): DQN,
+    frame-once replay, n-step 3, buffer 150000 (quadruped: 1M, and a 1M-step noise
+    schedule; :mod:`otil.train.table2`). Discrete actions (Atari): DQN,
     n-step 3, buffer 1M. Returns (env, eval_env, agent, replay, agent name,
     agent config). ``agent_overrides`` sets any field of the backbone's config
     (e.g. ``{"lr": 3e-4}``); ``env_kwargs`` go to :func:`otil.envs.make` (e.g.
@@ -82,9 +84,10 @@ def build(
                                         frame_stack=shape[0], action_dtype=np.int64, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "dqn", config
     if kind == "pixels":
-        config = _agent_config(DrQv2Config, overrides)
+        config = _agent_config(DrQv2Config, {**table2.agent_defaults(env_id, "pixels"), **overrides})
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
-        replay = PixelReplayBuffer(capacity=min(steps, 150_000), frame_shape=(3, *shape[1:]), action_shape=space.shape,
+        capacity = table2.replay_capacity(env_id, "pixels", 150_000)
+        replay = PixelReplayBuffer(capacity=min(steps, capacity), frame_shape=(3, *shape[1:]), action_shape=space.shape,
                                    frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
         return env, eval_env, agent, replay, "drqv2", config
     if backbone == "ddpg":
