@@ -70,7 +70,10 @@ RUN_KEYS = ("env_id", "obs", "method", "seed", "frames", "demos", "eval_every", 
 AGENT_KEYS = ("hidden_dim", "lr", "batch_size", "seed_frames")
 _ALIASES = {"env": "env_id", "sync_every": "update_every", "seeds": "seed"}
 _REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-DEMO_DIR = os.path.join(_REPO, "data", "demos")
+_SHIPPED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "shipped")
+#: the default demos, data/demos/<task>.npz of a clone; a non-editable install has only the package's own
+#: (cartpole_swingup): other tasks need --demos
+DEMO_DIR = os.path.join(_REPO, "data", "demos") if os.path.isdir(os.path.join(_REPO, "data", "demos")) else _SHIPPED
 
 
 class SweepError(ValueError):
@@ -185,9 +188,11 @@ def resolve_demos(env_id: str, demos: str | dict[str, str] | None) -> str:
     else:
         path = demos or os.path.join(DEMO_DIR, f"{task}.npz")
     if not os.path.isfile(path):
-        raise SweepError(f"no demonstrations for {env_id} at {path}; make them with 'otil expert --env {env_id} ...' "
-                         f"and 'otil demos ...', or pass --demos FILE, --demos DIR (holding {task}.npz) or "
-                         f"--demos {env_id}=FILE")
+        shipped = ("" if DEMO_DIR != _SHIPPED else " (this otil is installed without the repository's data/demos, "
+                   "so only cartpole_swingup ships; a clone with pip install -e . has walker_walk and cheetah_run too)")
+        raise SweepError(f"no demonstrations for {env_id} at {path}{shipped}; make them with 'otil expert --env "
+                         f"{env_id} ...' and 'otil demos ...', or pass --demos FILE, --demos DIR (holding {task}.npz) "
+                         f"or --demos {env_id}=FILE")
     return os.path.abspath(path)
 
 

@@ -29,8 +29,10 @@ QUICKSTART_ENV = "dmc:cartpole_swingup"
 QUICKSTART_FRAMES = 100_000
 QUICKSTART_ACTION_REPEAT = 8
 QUICKSTART_AGENT: dict[str, Any] = {"hidden_dim": 256, "lr": 1e-3, "seed_frames": 4000}
-_REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-SHIPPED_DEMOS = os.path.join(_REPO, "data", "demos", "cartpole_swingup.npz")
+#: the quickstart's demos ship inside the package (data/demos/cartpole_swingup.npz links here), so a
+#: non-editable install (pip install .) has them too
+SHIPPED_DEMOS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "shipped",
+                             "cartpole_swingup.npz")
 
 
 def quickstart(*, out: str = "runs/quickstart", frames: int | None = None, seed: int = 0, progress: bool = True,
@@ -42,8 +44,9 @@ def quickstart(*, out: str = "runs/quickstart", frames: int | None = None, seed:
     """
     demos = demos or SHIPPED_DEMOS
     if not os.path.exists(demos):
-        raise FileNotFoundError(f"the shipped demonstrations are not at {demos}; run from a clone of the otil "
-                                "repository (pip install -e .), or remake them with 'make demos'")
+        raise FileNotFoundError(f"no demonstrations at {demos}: otil's package ships them (otil/shipped); "
+                                "reinstall otil, or make demos with 'otil expert' and 'otil demos' and pass them "
+                                "to 'otil train --demos'")
     frames = QUICKSTART_FRAMES if frames is None else frames
     if frames < 1000:
         raise ValueError(f"--frames must be at least 1000 (one cartpole_swingup episode), got {frames}")
