@@ -338,7 +338,9 @@ def expert(*, env_id: str, out: str, seeds: list[int], frames: int, progress: bo
             results[s] = _final_return(run)
             continue
         resume = os.path.exists(os.path.join(run, "checkpoint.pt"))
-        summary = rl(env_id=env_id, out=run, frames=frames, seed=s, progress=progress, resume=resume, **kw)
+        # expert owns its seed directories: one without a checkpoint (a failed start) starts over
+        summary = rl(env_id=env_id, out=run, frames=frames, seed=s, progress=progress, resume=resume,
+                     overwrite=not resume, **kw)
         if summary.get("interrupted"):
             raise KeyboardInterrupt(f"interrupted during seed {s}; rerun the same command to continue")
         results[s] = summary["final_eval_return"]
