@@ -396,20 +396,18 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="otil",
-        description="Imitation learning from observations with optimal transport "
-        "('A Deeper Look at Optimal Transport for Imitation Learning').",
-    )
-    parser.add_argument("--version", action="version", version=f"otil {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+def _add_rewards_demo(sub: Any) -> None:
+    """The ``otil rewards-demo`` subcommand."""
     demo = sub.add_parser("rewards-demo", help="print the rewards of every preset on a built-in toy task",
                           description="Score three toy agents against four toy expert demonstrations with each "
                           "rewarder preset (Table 1) and print the summed rewards.")
     demo.add_argument("--preset", action="append", help="only this preset (repeatable); default: all")
     demo.add_argument("--T", type=int, default=100, help="steps per trajectory (default 100)")
     demo.set_defaults(func=_rewards_demo)
+
+
+def _add_rl(sub: Any) -> None:
+    """The ``otil rl`` subcommand."""
     rl = sub.add_parser("rl", help="train an agent on the environment's true reward (how experts are made)",
                         description="Reinforcement learning on the true reward: SAC (DMC states), DrQ-v2 (DMC pixels), DQN (Atari). Logs "
                         "eval.csv / train.csv, config.json and agent.pt under --out.")
@@ -432,6 +430,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "run's own unless given")
     rl.add_argument("--no-progress", action="store_true", help="no progress bar")
     rl.set_defaults(func=_rl, subparser=rl)
+
+
+def _add_expert(sub: Any) -> None:
+    """The ``otil expert`` subcommand."""
     ex = sub.add_parser("expert", help="train several seeds on the true reward and keep the best (Section 4.1)",
                         description="One 'otil rl' run per seed under OUT/seed_<s>; OUT/best.json names the seed with "
                         "the best final evaluation return. Rerunning skips finished seeds and resumes an interrupted one.")
@@ -442,6 +444,10 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, help="directory for the runs")
     ex.add_argument("--no-progress", action="store_true", help="no progress bar")
     ex.set_defaults(func=_expert)
+
+
+def _add_demos(sub: Any) -> None:
+    """The ``otil demos`` subcommand."""
     dm = sub.add_parser("demos", help="roll out an expert into a demonstration set",
                         description="Roll out the deterministic policy of a finished 'otil rl' run and save a "
                         "lossless, self-describing demo set (.npz): states, actions, true rewards, and frames with --pixels.")
@@ -452,6 +458,10 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--pixels", action="store_true", help="also record the 84x84 frames, for pixel-based imitation")
     dm.add_argument("--no-progress", action="store_true", help="no progress bar")
     dm.set_defaults(func=_demos)
+
+
+def _add_train(sub: Any) -> None:
+    """The ``otil train`` subcommand."""
     tr = sub.add_parser(
         "train", help="imitation from observations: otil, pwil, sil, gwil, gdtw or dac (Algorithm 1)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -500,6 +510,10 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, (_, typ, help_) in REWARD_FLAGS.items():
         rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)
     tr.set_defaults(func=_train, subparser=tr)
+
+
+def _add_quickstart(sub: Any) -> None:
+    """The ``otil quickstart`` subcommand."""
     qs = sub.add_parser("quickstart", help="the main job: imitate the shipped cartpole_swingup demos on CPU (about 3 min)",
                         description="Train otil from observations only on dmc:cartpole_swingup with the shipped "
                         "demonstrations and CPU-sized settings, then print the agent's true return next to the "
@@ -511,6 +525,10 @@ def build_parser() -> argparse.ArgumentParser:
     qs.add_argument("--overwrite", action="store_true", help="start over (by default a quickstart run already in "
                     "--out is continued, or shown again if it finished)")
     qs.set_defaults(func=_quickstart)
+
+
+def _add_eval(sub: Any) -> None:
+    """The ``otil eval`` subcommand."""
     ev = sub.add_parser("eval", help="score a saved agent on the true return (and write a video)",
                         description="Roll out the deterministic policy of a finished run on the true return.")
     ev.add_argument("--run", required=True, help="run directory (from otil train or otil rl)")
@@ -519,6 +537,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--video", metavar="MP4", help="write the first episode to this mp4 file")
     ev.add_argument("--device", default="cpu", help="torch device")
     ev.set_defaults(func=_eval)
+
+
+def _add_rescore(sub: Any) -> None:
+    """The ``otil rescore`` subcommand."""
     rs = sub.add_parser(
         "rescore", help="does a reward rank the run's episodes as the true return does? (Spearman, Kendall)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -549,6 +571,10 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--device", default="cpu", help="torch device for the rewarders")
     rs.add_argument("--no-progress", action="store_true", help="no progress bar")
     rs.set_defaults(func=_rescore)
+
+
+def _add_report(sub: Any) -> None:
+    """The ``otil report`` subcommand."""
     rp = sub.add_parser("report", help="figures and tables of a sweep, or of run directories",
                         description="Group runs by task and method (runs of one method trained with different "
                         "overrides, e.g. --cost euclidean next to the defaults, are kept apart and labelled with "
@@ -565,6 +591,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "last evaluation stands in for a final return; by default they are left out and listed with "
                     "their progress")
     rp.set_defaults(func=_report)
+
+
+def _add_sweep(sub: Any) -> None:
+    """The ``otil sweep`` subcommand."""
     sw = sub.add_parser(
         "sweep", help="a grid of 'otil train' runs, or a paper suite, on this machine or a Ray cluster",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -608,6 +638,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--dry-run", action="store_true", help="list the cells and stop")
     sw.add_argument("--no-progress", action="store_true", help="one line per finished cell instead of a bar")
     sw.set_defaults(func=_sweep)
+
+
+def _add_figure(sub: Any) -> None:
+    """The ``otil figure`` subcommand."""
     fg = sub.add_parser("figure", help="the paper's analysis figures: 2 (sigma of agent rollouts), 3 (barycenter)",
                         description="Figure 2: min and max standard deviation of agent rollouts during training, "
                         "as logged by the rolling preprocessor of a run (--run). Figure 3: the barycenter of four "
@@ -616,6 +650,10 @@ def build_parser() -> argparse.ArgumentParser:
     fg.add_argument("--run", help="figure 2: run directory of an otil train run from states")
     fg.add_argument("--out", help="PNG path (default figureN.png)")
     fg.set_defaults(func=_figure)
+
+
+def _add_import(sub: Any) -> None:
+    """The ``otil import`` subcommand."""
     im = sub.add_parser("import", help="demonstrations from ROT, Minari or imitation into otil's format",
                         description="Convert demonstrations into an otil demo set (.npz). rot: ROT's expert_demos.pkl "
                         "(no final observation: the last action and reward of each demo are dropped); minari: a "
@@ -627,6 +665,10 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--env", help="otil environment id of the demos, e.g. dmc:cartpole_swingup (minari: if not made by otil)")
     im.add_argument("--out", required=True, help="output demo set, e.g. data/demos/cartpole_swingup.npz")
     im.set_defaults(func=_import)
+
+
+def _add_export(sub: Any) -> None:
+    """The ``otil export`` subcommand."""
     exp = sub.add_parser("export", help="an otil demo set as a Minari dataset",
                          description="Write an otil demo set as a local Minari dataset (under MINARI_DATASETS_PATH); "
                          "states as Box, pixels losslessly as uint8 in a Dict observation.")
@@ -634,9 +676,26 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--demos", required=True, help="otil demo set (.npz)")
     exp.add_argument("--dataset", required=True, help="Minari dataset id, e.g. otil/cartpole_swingup/expert-v0")
     exp.set_defaults(func=_export)
+
+
+def _add_presets(sub: Any) -> None:
+    """The ``otil presets`` subcommand."""
     pre = sub.add_parser("presets", help="list the rewarder presets of Table 1 as resolved by otil")
     pre.add_argument("--pixels", action="store_true", help="show the defaults for pixel observations")
     pre.set_defaults(func=_presets)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="otil",
+        description="Imitation learning from observations with optimal transport "
+        "('A Deeper Look at Optimal Transport for Imitation Learning').",
+    )
+    parser.add_argument("--version", action="version", version=f"otil {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in (_add_rewards_demo, _add_rl, _add_expert, _add_demos, _add_train, _add_quickstart, _add_eval,
+                _add_rescore, _add_report, _add_sweep, _add_figure, _add_import, _add_export, _add_presets):
+        add(sub)
     return parser
 
 

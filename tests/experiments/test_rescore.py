@@ -9,6 +9,7 @@ import pytest
 
 from otil.cli import main
 from otil.data.replay import ReplayBuffer
+from otil.experiments import sweep as sw
 from otil.experiments.rescore import RescoreError, Variant, parse_variant, replay_episodes, rescore
 from otil.train.imitate import imitate
 from otil.train.quickstart import SHIPPED_DEMOS
@@ -148,7 +149,7 @@ def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
         rescore(out, frames="0:4000", variants=[parse_variant("otil")], progress=False)
     with pytest.raises(RescoreError, match="holds demos of dmc:walker_walk, but the run is on dmc:cartpole_swingup"):
         rescore(out, frames="0:4000", variants=[parse_variant("otil")], progress=False,
-                demos=os.path.join(os.path.dirname(SHIPPED_DEMOS), "walker_walk.npz"))
+                demos=os.path.join(sw.DEMO_DIR, "walker_walk.npz"))  # the clone's data/demos
     res = rescore(out, frames="0:4000", variants=[parse_variant("otil"), parse_variant("pwil")], demos=SHIPPED_DEMOS,
                   progress=False)
     assert [r["label"] for r in res["rows"]] == ["otil", "pwil"] and res["episodes"] == 4  # no logged row
