@@ -4,7 +4,7 @@
 # torch is installed first, and which build is explicit: by default the CPU build (the local version
 # +cpu exists only on PyTorch's CPU index). For a GPU, name a CUDA build and its index, e.g.
 #   make setup TORCH=torch==2.13.0 TORCH_INDEX=https://download.pytorch.org/whl/cu128
-# or install torch yourself first and use TORCH= (nothing) to keep it.
+# TORCH= (nothing) pins no torch: pip then picks one itself (from PyPI on Linux, a CUDA build).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
