@@ -8,7 +8,7 @@ exploration (Section 4.2), from the task's demos in data/demos/<task>.npz.
 The grid runs as an ``otil sweep`` (one cell after the other by default, or
 ``--workers`` at a time); a finished cell is not rerun, so the script can be
 restarted. At the end it writes the report (curves with 90% bands across
-seeds, expert-normalised returns, frames to 90% of the expert) to --out and
+seeds, normalised returns, frames to a normalised 0.9) to --out and
 prints the table and each method's split of wall time (environment, acting,
 updates, rewarder, evaluation).
 """

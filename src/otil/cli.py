@@ -578,9 +578,10 @@ def _add_report(sub: Any) -> None:
     rp = sub.add_parser("report", help="figures and tables of a sweep, or of run directories",
                         description="Group runs by task and method (runs of one method trained with different "
                         "overrides, e.g. --cost euclidean next to the defaults, are kept apart and labelled with "
-                        "them) and draw learning curves (mean, 90% confidence "
-                        "band across seeds; Figures 4-6), expert-normalised final returns (Figures 7-12), a "
-                        "Markdown table with frames to 90% of the expert, and across tasks the interquartile mean "
+                        "them) and draw learning curves (mean, 90% percentile-bootstrap "
+                        "band of the mean over seeds; Figures 4-6), normalised final returns, (R - R_random) / "
+                        "(R_expert - R_random) (Figures 7-12), a Markdown table with frames to a normalised 0.9, "
+                        "and across tasks the interquartile mean "
                         "with a 95% stratified bootstrap interval (Agarwal et al. 2021). Given a sweep directory, "
                         "one figure per suite, with the suite's labels.")
     rp.add_argument("sweep", nargs="?", metavar="SWEEP_DIR", help="a directory made by 'otil sweep'")
