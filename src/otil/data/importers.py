@@ -60,7 +60,7 @@ def import_rot(path: str, *, env_id: str, out: str, frame_channels: int | None =
         raise DemoError(f"env_id must look like dmc:cartpole_swingup or atari:Pong, got {env_id!r}")
     try:
         with open(path, "rb") as f:
-            data = safe_pickle.load(f)
+            data = safe_pickle.load_restricted(f)
     except (FileNotFoundError, safe_pickle.UnsafePickleError):
         raise
     except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
@@ -232,7 +232,7 @@ def import_imitation(source: Any, *, env_id: str, out: str) -> dict[str, Any]:
         else:
             try:
                 with open(source, "rb") as f:
-                    source = safe_pickle.load(f)
+                    source = safe_pickle.load_restricted(f)
             except (FileNotFoundError, safe_pickle.UnsafePickleError):
                 raise
             except Exception as exc:  # noqa: BLE001

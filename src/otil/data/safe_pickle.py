@@ -15,7 +15,6 @@ source safe to open with any other tool.
 from __future__ import annotations
 
 import importlib
-import io
 import pickle
 from typing import IO, Any
 
@@ -72,10 +71,6 @@ class RestrictedUnpickler(pickle.Unpickler):
                                 "could run code. Only open pickles from a source you trust")
 
 
-def load(f: IO[bytes]) -> Any:
-    """``pickle.load`` of demonstration data, with :class:`RestrictedUnpickler`."""
+def load_restricted(f: IO[bytes]) -> Any:
+    """Unpickle demonstration data with :class:`RestrictedUnpickler` (never a plain ``pickle.load``)."""
     return RestrictedUnpickler(f).load()
-
-
-def loads(data: bytes) -> Any:
-    return load(io.BytesIO(data))

@@ -202,10 +202,9 @@ def imitate(
     """
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
-    unknown = sorted(set(reward_overrides or {}) - set(OVERRIDES))
     if method == "dac":
         check_dac_overrides(reward_overrides or {})
-    elif unknown:
+    elif unknown := sorted(set(reward_overrides or {}) - set(OVERRIDES)):
         raise RewarderInputError(f"unknown reward override(s) {', '.join(unknown)}; valid: {', '.join(OVERRIDES)}")
     obs = obs or ("pixels" if env_id.startswith("atari:") else "states")
     np.random.seed(seed)
