@@ -53,10 +53,10 @@ bench-sweep: setup
 	$(BIN)/otil report benchmarks/out/ablations
 
 # Remake the shipped experts and demonstration sets: cartpole_swingup (about 30 min on 2 CPU cores),
-# walker_walk (DDPG, 300k frames: about 25 min on one core) and cheetah_run (about 100 min on one core).
+# walker_walk (DDPG, 300k frames: about 25 min on one core) and cheetah_run (DDPG, 1M frames: about 2 h on one core).
 # Walker and cheetah demos are states only (with frames they would be 27 and 15 MB); 'otil demos --pixels'
-# records the frames on demand. data/demos/walker_walk_sac765.npz is the earlier walker set (SAC expert, 765),
-# kept so that the benchmarks measured on it can be rerun.
+# records the frames on demand. data/demos/walker_walk_sac765.npz and cheetah_run_sac690.npz are the earlier
+# sets (SAC experts, 765 and 690), kept so that the benchmarks measured on them can be rerun.
 demos: setup
 	$(BIN)/otil rl --env dmc:cartpole_swingup --frames 200000 --hidden-dim 256 --seed 0 --out data/experts/cartpole_swingup --overwrite --no-progress
 	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out src/otil/shipped/cartpole_swingup.npz --overwrite  # data/demos links here
@@ -64,8 +64,9 @@ demos: setup
 	  --frames 300000 --seeds 0 --out experts/walker_walk --no-progress
 	rm -rf data/experts/walker_walk && cp -r experts/walker_walk/seed_0 data/experts/walker_walk
 	$(BIN)/otil demos --expert data/experts/walker_walk --num 10 --out data/demos/walker_walk.npz --overwrite
-	$(BIN)/otil rl --env dmc:cheetah_run --frames 900000 --hidden-dim 256 --lr 3e-4 --seed-frames 4000 --eval-every 20000 \
-	  --seed 0 --out data/experts/cheetah_run --overwrite --no-progress
+	$(BIN)/otil expert --env dmc:cheetah_run --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
+	  --frames 1000000 --seeds 0 --out experts/cheetah_run --no-progress
+	rm -rf data/experts/cheetah_run && cp -r experts/cheetah_run/seed_0 data/experts/cheetah_run
 	$(BIN)/otil demos --expert data/experts/cheetah_run --num 10 --out data/demos/cheetah_run.npz --overwrite
 	rm -rf data/experts/*/checkpoint.pt data/experts/*/train.csv data/experts/*/tb data/experts/*/run.lock
 

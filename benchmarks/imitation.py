@@ -2,6 +2,7 @@
 
 Run:  python benchmarks/imitation.py [--tasks dmc:cartpole_swingup] [--methods otil pwil dac sil]
                                      [--seeds 0 1 2] [--frames 100000] [--action-repeat 8] [--out DIR]
+                                     [--demos dmc:cheetah_run=data/demos/cheetah_run_sac690.npz]
 
 Every method trains on the same backbone (SAC on states), budget, seeds and
 exploration (Section 4.2), from the task's demos in data/demos/<task>.npz.
@@ -45,6 +46,9 @@ def main() -> None:
     p.add_argument("--seed-frames", type=int, default=4000)
     p.add_argument("--eval-every", type=int, default=5000)
     p.add_argument("--backbone", choices=["sac", "ddpg"], default=None, help="state backbone (default sac)")
+    p.add_argument("--demos", nargs="+", default=None, metavar="TASK=FILE",
+                   help="demo sets other than data/demos/<task>.npz, e.g. dmc:cheetah_run=data/demos/cheetah_run_sac690.npz "
+                        "(the set the numbers in docs/benchmarks.md measured before 2026-12-17 used)")
     p.add_argument("--workers", type=int, default=1,
                    help="runs at a time (default 1, each with every core, as docs/benchmarks.md measured)")
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "imitation"))
@@ -53,15 +57,18 @@ def main() -> None:
     print(f"# imitation benchmark, {date.today()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(f"backbone {(a.backbone or 'sac').upper()} {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
+    if any("=" not in d or d.startswith("=") or d.endswith("=") for d in a.demos or []):
+        p.error("--demos takes TASK=FILE pairs, e.g. dmc:cheetah_run=data/demos/cheetah_run_sac690.npz")
+    given = dict(d.split("=", 1) for d in a.demos or [])
     tasks = []
     for task in a.tasks:
-        demos = os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+        demos = given.get(task) or os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
         if os.path.exists(demos):
             tasks.append(task)
         else:
             print(f"skip {task}: no demos at {demos} (make them with otil expert + otil demos)")
     # one sweep cell per (task, method, seed); finished cells are skipped, interrupted ones resume
-    sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames,
+    sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames, demos=given or None,
           defaults={"eval_every": a.eval_every, "eval_episodes": 5, "checkpoint_every": a.frames // 4,
                     "action_repeat": a.action_repeat, "agent_overrides": agent, "backbone": a.backbone},
           workers=a.workers, progress=False)

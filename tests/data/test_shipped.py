@@ -11,7 +11,7 @@ from otil.train.loop import evaluate
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "data")
 DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
 WALKER_MIN = 900  # issue 23: the DDPG expert of 2026-12-17 (965 at 300k frames), demos 950-989
-CHEETAH_MIN = 600
+CHEETAH_MIN = 750  # issue 23: the DDPG expert of 2026-12-17 (821 at 1M frames), demos 795-827
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -39,9 +39,13 @@ def test_shipped_cheetah_demos_are_states_of_their_expert():
     assert len(d) == 10 and d.observations[0].shape == (501, 17)
     assert d.returns.min() >= CHEETAH_MIN
     assert "pixels" not in d.meta["kinds"]
+    made = d.meta["made_by"]
+    assert made["expert_backbone"] == "ddpg" and made["expert_frames"] == 1_000_000
+    old = load_demos(os.path.join(ROOT, "demos", "cheetah_run_sac690.npz"), obs="states", env_id="dmc:cheetah_run")
+    assert len(old) == 10 and 690 < old.returns.mean() < 730  # the earlier benchmarks' demos, kept to rerun them
 
 
-# the cartpole expert meets issue 3's goal (800), walker issue 23's (900); cheetah is what 900k CPU frames gave
+# the cartpole expert meets issue 3's goal (800), walker and cheetah issue 23's (900 and 750)
 @pytest.mark.parametrize(("task", "least"), [("cartpole_swingup", 800), ("walker_walk", WALKER_MIN),
                                              ("cheetah_run", CHEETAH_MIN)])
 def test_shipped_experts_reach_their_level(task, least):
