@@ -95,13 +95,47 @@ def _rl(args: argparse.Namespace) -> int:
         raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
     else:
         summary = rl(env_id=args.env, out=args.out, frames=DEFAULT_FRAMES if args.frames is None else args.frames,
-                     seed=args.seed, progress=not args.no_progress, overwrite=args.overwrite, **_rl_kwargs(args, "rl"))
+                     seed=args.seed, progress=not args.no_progress, overwrite=args.overwrite, **_seeds_kwargs(args),
+                     **_rl_kwargs(args, "rl"))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
         return 130
+    if "seeds" in summary:
+        _print_seeds(summary)
+        return 0
     print(f"{args.env}: final evaluation return {summary['final_eval_return']:.1f} after {summary['frames']} frames "
           f"({summary['fps']:.0f} frames/s); run directory {args.out}")
     return 0
+
+
+def _seeds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """``seeds`` and ``matmul_dtype`` of ``otil rl`` / ``otil train`` (none without --seeds)."""
+    if args.seeds is None:
+        if args.matmul_dtype is not None:
+            raise ValueError("--matmul-dtype sets the products of a batched group of seeds; add --seeds")
+        return {}
+    if args.seed != 0:
+        raise ValueError("give --seed (one run) or --seeds (several in one process), not both")
+    return {"seeds": _seeds(args.seeds), "matmul_dtype": args.matmul_dtype or "float32"}
+
+
+def _seeds_flags(parser: argparse.ArgumentParser) -> None:
+    """--seeds and --matmul-dtype of ``otil rl`` and ``otil train``."""
+    parser.add_argument("--seeds", default=None, metavar="SEEDS",
+                        help="train these seeds (e.g. 0-9 or 0,2,5) in one process as one batched computation, each "
+                        "a run of its own under OUT/seed_<s> (SAC from states; several times the frames/s of one run "
+                        "per seed on a CPU, docs/benchmarks.md). --resume OUT continues them all")
+    parser.add_argument("--matmul-dtype", choices=["float32", "bfloat16"], default=None,
+                        help="with --seeds: the hidden layers' products in float32 (default) or bfloat16 (faster on "
+                        "CPUs with AMX and on GPUs; weights, gradients and Adam stay float32)")
+
+
+def _print_seeds(summary: dict) -> None:
+    for s, run, one in zip(summary["seeds"], summary["runs"], summary["summaries"]):
+        extra = f", normalised {one['normalized_return']:.2f}" if one.get("normalized_return") is not None else ""
+        print(f"seed {s}: final evaluation return {one['final_eval_return']:.1f}{extra}  ({run})")
+    print(f"{len(summary['seeds'])} seeds, mean {summary['final_eval_return']:.1f}, {summary['frames']} frames each, "
+          f"{summary['fps']:.0f} frames/s in all; otil report --runs {summary['out']} draws them")
 
 
 def _rl_flags(parser: argparse.ArgumentParser) -> None:
@@ -257,10 +291,14 @@ def _train(args: argparse.Namespace) -> int:
                           device=args.device or "cpu", progress=not args.no_progress,
                           checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
-                          reward_overrides=reward, backbone=args.backbone, overwrite=args.overwrite)
+                          reward_overrides=reward, backbone=args.backbone, overwrite=args.overwrite,
+                          **_seeds_kwargs(args))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
+    if "seeds" in summary:
+        _print_seeds(summary)
+        return 0
     _print_result(summary, args.out)
     return 0
 
@@ -467,6 +505,7 @@ def _add_rl(sub: Any) -> None:
     rl.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint (a finished run: "
                     "nothing changes unless --frames asks for more)")
     rl.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
+    _seeds_flags(rl)
     _rl_flags(rl)
     rl.set_defaults(func=_rl, subparser=rl)
 
@@ -524,7 +563,8 @@ def _add_train(sub: Any) -> None:
         "  otil train ... --method pwil                    # a baseline on the same backbone\n"
         "  otil train ... --cost euclidean                 # Figure 7's ablation\n"
         "  otil train ... --obs pixels --hidden-dim 256    # DrQ-v2 from pixels (CPU-sized)\n"
-        "  otil train --resume runs/otil                   # continue after a stop")
+        "  otil train --resume runs/otil                   # continue after a stop\n"
+        "  otil train ... --seeds 0-9 --out runs/otil10    # 10 seeds in one process, runs/otil10/seed_<s>")
     tr.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
     tr.add_argument("--demos", help="demonstration set (.npz from 'otil demos')")
     tr.add_argument("--method", default="otil", help="otil (default), pwil, sil, gwil, gdtw (the paper), dac, or "
@@ -538,6 +578,7 @@ def _add_train(sub: Any) -> None:
     tr.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint (a finished run: "
                     "nothing changes unless --frames asks for more)")
     tr.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
+    _seeds_flags(tr)
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")

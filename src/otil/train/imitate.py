@@ -32,10 +32,10 @@ from otil.rewards import OVERRIDES, PRESETS, make_rewarder, resolve_config
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train import table2
-from otil.train.loop import LoopConfig, train, write_summary
-from otil.train.rundir import claim, prepare_new
+from otil.train.loop import LoopConfig, write_summary
+from otil.train.rundir import prepare_new
 from otil.train.scores import normalized_score, random_return
-from otil.train.run import build, record_budget, resume_args, save_agent
+from otil.train.run import Job, build, group_resume_args, resume_args, run_job, run_seeds, save_agent
 
 METHODS = (*PRESETS, "dac")
 #: the settings of DAC's discriminator an override may set (``--dac KEY=VALUE``; grid key ``dac.KEY``)
@@ -184,6 +184,8 @@ def imitate(
     backbone: str | None = None,
     resume: bool = False,
     overwrite: bool = False,
+    seeds: list[int] | None = None,
+    matmul_dtype: str = "float32",
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
@@ -198,8 +200,30 @@ def imitate(
     identity), logs, checkpoints, ``agent.pt`` and ``summary.json`` (with the
     expert's return and the normalised score, :mod:`otil.train.scores`). A directory that already holds
     a run is refused unless ``resume`` (a finished run: nothing changes) or
-    ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it.
+    ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those
+    seeds (SAC from states) in this process as one batched computation, each a run of its own under
+    ``out/seed_<s>`` with its own rewarder (:mod:`otil.train.seeds`); ``seed`` is then unused.
     """
+    kw = dict(env_id=env_id, demos=demos, method=method, obs=obs, frames=frames, eval_every=eval_every,
+              eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every, video=video,
+              action_repeat=action_repeat, env_kwargs=env_kwargs, agent_overrides=agent_overrides,
+              reward_overrides=reward_overrides, backbone=backbone)
+    if seeds is not None:
+        from otil.train.seeds import seed_dir
+
+        return run_seeds([imitate_job(out=seed_dir(out, s), seed=s, **kw) for s in seeds], out=out,
+                         command="train", resume=resume, overwrite=overwrite, progress=progress,
+                         matmul_dtype=matmul_dtype)
+    return run_job(imitate_job(out=out, seed=seed, **kw), resume=resume, overwrite=overwrite, progress=progress)
+
+
+def imitate_job(
+    *, env_id: str, demos: str, out: str, method: str, obs: str | None, frames: int, seed: int, eval_every: int,
+    eval_episodes: int, device: str, checkpoint_every: int, video: bool, action_repeat: int | None,
+    env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None,
+    reward_overrides: dict[str, Any] | None, backbone: str | None,
+) -> Job:
+    """The :class:`~otil.train.run.Job` of one ``otil train`` run (see :func:`imitate`), everything checked."""
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     if method == "dac":
@@ -230,35 +254,39 @@ def imitate(
     rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
     identity = demo_identity(demos, demo_set)
     config_path = os.path.join(out, "config.json")
-    with claim(out):
+    random: list[float | None] = [None]
+
+    def start(resume: bool, overwrite: bool) -> None:
         if resume and os.path.exists(config_path):
             with open(config_path) as f:
                 started = json.load(f)["demos"]
             if started["sha256"] != identity["sha256"]:
                 raise DemoError(f"{demos} changed since the run started; resume with the demos it was started with")
-            random = started.get("random_return")
-        else:
-            if not resume:
-                prepare_new(out, overwrite=overwrite, command="train")
-            random = demo_set.meta.get("random_return")
-            if random is None:  # measured once, for the normalised score, and kept in config.json
-                random = random_return(env_id, seed=seed + 20_000, env_kwargs=env_kwargs, obs=obs)
-            identity["random_return"] = float(random)
-            with open(config_path, "w") as f:
-                json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method,
-                           "obs": obs, "setting": setting, "agent": name, "agent_config": asdict(agent_config),
-                           "rewarder": rconf, "loop": asdict(loop), "demos": identity}, f, indent=2)
-        summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
-                        reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), progress=progress, resume=resume,
-                        on_resume=lambda: record_budget(out, frames))
+            random[0] = started.get("random_return")
+            return
+        if not resume:
+            prepare_new(out, overwrite=overwrite, command="train")
+        random[0] = demo_set.meta.get("random_return")
+        if random[0] is None:  # measured once, for the normalised score, and kept in config.json
+            random[0] = random_return(env_id, seed=seed + 20_000, env_kwargs=env_kwargs, obs=obs)
+        identity["random_return"] = float(random[0])
+        with open(config_path, "w") as f:
+            json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method,
+                       "obs": obs, "setting": setting, "agent": name, "agent_config": asdict(agent_config),
+                       "rewarder": rconf, "loop": asdict(loop), "demos": identity}, f, indent=2)
+
+    def finish(summary: dict[str, Any]) -> dict[str, Any]:
         if hasattr(rewarder, "non_converged"):  # solves that stopped at max_iter (the rewarder warned once)
             summary["non_converged_solves"] = int(rewarder.non_converged)
-        summary["expert_return"], summary["random_return"] = expert_return, random
+        summary["expert_return"], summary["random_return"] = expert_return, random[0]
         if summary.get("final_eval_return") is not None:
-            summary["normalized_return"] = normalized_score(summary["final_eval_return"], expert_return, random)
+            summary["normalized_return"] = normalized_score(summary["final_eval_return"], expert_return, random[0])
         write_summary(out, {k: v for k, v in summary.items() if k != "already_finished"})
         save_agent(agent, out, summary)
-    return summary
+        return summary
+
+    return Job(out=out, env=env, eval_env=eval_env, agent=agent, replay=replay, loop=loop, backbone=name,
+               start=start, finish=finish, reward_fn=LoopRewarder(rewarder=rewarder, agent=agent))
 
 
 def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
@@ -266,5 +294,7 @@ def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = 
     """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with.
 
     ``frames``: a new budget, at least the frames already run; the run goes on from its last checkpoint, finished or not.
+    A group of seeds (``otil train --seeds``) continues as one.
     """
-    return imitate(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "train", frames, device))
+    args = group_resume_args(run_dir, "train", frames, device) or resume_args(run_dir, "train", frames, device)
+    return imitate(out=run_dir, progress=progress, resume=True, **args)

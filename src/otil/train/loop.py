@@ -131,6 +131,105 @@ def time_split(times: dict[str, float], wall: float) -> dict[str, float]:
     return out
 
 
+class RunLogs:
+    """A run's logs: ``eval.csv``, ``train.csv`` and TensorBoard under ``<out>/tb`` (x axis: frames).
+
+    ``counters`` (the run's, checkpointed) counts the rows each CSV holds, so that a resumed run cuts
+    them back to its checkpoint. After a resume, TensorBoard events past ``purge_frame`` are purged
+    (the episode that ended at the checkpoint's frame, and an evaluation due there, stay).
+    """
+
+    def __init__(self, out: str, counters: dict[str, Any], *, purge_frame: int | None = None) -> None:
+        self.counters = counters
+        self.eval_log = CSVLog(os.path.join(out, "eval.csv"), ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
+        self.tb = SummaryWriter(os.path.join(out, "tb"), purge_step=purge_frame)
+        self.train_log = CSVLog(os.path.join(out, "train.csv"),
+                                ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
+
+    def eval(self, ret: float, *, frame: int, step: int, episode: int, wall: float) -> None:
+        self.eval_log.write({"frame": frame, "step": step, "episode": episode, "eval_return": ret,
+                             "wall_time": wall, "fps": frame / max(wall, 1e-9)})
+        self.tb.add_scalar("eval/return", ret, frame)
+        self.counters["eval_rows"] += 1
+
+    def episode(self, *, frame: int, step: int, episode: int, wall: float, true: np.ndarray, rewards: np.ndarray | None,
+                rewarder_metrics: dict[str, float], agent_metrics: dict[str, float]) -> None:
+        """One finished episode: its true return, its imitation return (``rewards``; None on the true reward)."""
+        fps = frame / max(wall, 1e-9)
+        self.train_log.write({"frame": frame, "step": step, "episode": episode, "true_return": float(true.sum()),
+                              "imitation_return": "" if rewards is None else float(rewards.sum()), "length": len(true),
+                              "wall_time": wall, "fps": fps})
+        self.counters["train_rows"] += 1
+        self.tb.add_scalar("train/true_return", float(true.sum()), frame)
+        self.tb.add_scalar("train/fps", fps, frame)
+        if rewards is not None:
+            self.tb.add_scalar("train/imitation_return", float(rewards.sum()), frame)
+            for k, v in rewarder_metrics.items():  # solver diagnostics, discriminator losses
+                self.tb.add_scalar(f"rewarder/{k}", v, frame)
+        for k, v in agent_metrics.items():
+            self.tb.add_scalar(f"agent/{k}", v, frame)
+
+    def close(self) -> None:
+        self.tb.close()
+        self.eval_log.close()
+        self.train_log.close()
+
+
+def new_counters(config: LoopConfig) -> dict[str, Any]:
+    """The checkpointed counters of a run that has not started."""
+    return {"step": 0, "episode": 0, "next_eval": 0, "next_ckpt": config.checkpoint_every, "wall": 0.0,
+            "eval_rows": 0, "train_rows": 0, "last_eval": None, "times": dict.fromkeys(TIME_KEYS, 0.0)}
+
+
+def load_checkpoint(out: str, config: LoopConfig, repeat: int) -> tuple[dict[str, Any], dict[str, Any], bool]:
+    """(checkpoint, its counters made ready to continue up to ``config.frames``, whether the run is finished).
+
+    A budget below the frames already run is refused; a finished run given a larger budget goes on
+    (its final evaluation stands for the one due at its last frame).
+    """
+    ckpt_path = os.path.join(out, ckpt.CHECKPOINT)
+    if not os.path.exists(ckpt_path):
+        raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
+    state = ckpt.load(ckpt_path)
+    counters = state["counters"]
+    reached = counters["step"] * repeat
+    if config.frames // repeat < counters["step"]:
+        raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has already run; "
+                         f"give --frames {reached} or more")
+    finished = bool(counters.get("done")) and config.frames // repeat == counters["step"]
+    if counters.get("done") and not finished:
+        counters["done"] = False  # a finished run extended to a larger budget
+        while counters["next_eval"] <= reached:  # its final evaluation stands for the one due at this frame
+            counters["next_eval"] += config.eval_every
+    return state, counters, finished
+
+
+def restore(state: dict[str, Any], *, replay: Any, reward_fn: Any, env: Any, eval_env: Any) -> None:
+    """Put a checkpoint's replay, rewarder, RNGs and environment RNGs back (the agent is the caller's)."""
+    replay.load_state_dict(state["replay"])
+    if reward_fn is not None and hasattr(reward_fn, "load_state_dict") and state.get("rewarder") is not None:
+        reward_fn.load_state_dict(state["rewarder"])
+    ckpt.set_global_rng_state(state["rng"])
+    ckpt.set_env_rng_state(env, state["env_rng"])
+    ckpt.set_env_rng_state(eval_env, state["eval_env_rng"])
+
+
+def checkpoint_state(*, agent_state: dict[str, Any], replay: Any, reward_fn: Any, env: Any, eval_env: Any,
+                     counters: dict[str, Any]) -> dict[str, Any]:
+    """What ``checkpoint.pt`` holds: everything :func:`restore` and the agent need to continue exactly."""
+    return {"agent": agent_state, "replay": replay.state_dict(),
+            "rewarder": reward_fn.state_dict() if hasattr(reward_fn, "state_dict") else None,
+            "rng": ckpt.global_rng_state(), "env_rng": ckpt.env_rng_state(env),
+            "eval_env_rng": ckpt.env_rng_state(eval_env), "counters": dict(counters)}
+
+
+def clear_run_files(out: str) -> None:
+    """A new run: no logs or checkpoint of an earlier one (the run directory was cleared with consent)."""
+    for name in ("eval.csv", "train.csv", ckpt.CHECKPOINT):
+        if os.path.exists(os.path.join(out, name)):
+            os.remove(os.path.join(out, name))
+
+
 def train(
     *,
     env: Any,
@@ -156,49 +255,24 @@ def train(
     """
     os.makedirs(out, exist_ok=True)
     repeat = int(getattr(env, "action_repeat", 1))
-    eval_path, train_path = os.path.join(out, "eval.csv"), os.path.join(out, "train.csv")
     ckpt_path = os.path.join(out, ckpt.CHECKPOINT)
-    counters = {"step": 0, "episode": 0, "next_eval": 0, "next_ckpt": config.checkpoint_every, "wall": 0.0,
-                "eval_rows": 0, "train_rows": 0, "last_eval": None, "times": dict.fromkeys(TIME_KEYS, 0.0)}
+    counters = new_counters(config)
     if resume:
-        if not os.path.exists(ckpt_path):
-            raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
-        state = ckpt.load(ckpt_path)
-        counters = state["counters"]
-        reached = counters["step"] * repeat
-        if config.frames // repeat < counters["step"]:
-            raise ValueError(f"--frames {config.frames} is below the {reached} frames {out} has already run; "
-                             f"give --frames {reached} or more")
-        finished = bool(counters.get("done")) and config.frames // repeat == counters["step"]
-        if counters.get("done") and not finished:
-            counters["done"] = False  # a finished run extended to a larger budget
-            while counters["next_eval"] <= reached:  # its final evaluation stands for the one due at this frame
-                counters["next_eval"] += config.eval_every
+        state, counters, finished = load_checkpoint(out, config, repeat)
         agent.load_state_dict(state["agent"])
-        replay.load_state_dict(state["replay"])
-        if reward_fn is not None and hasattr(reward_fn, "load_state_dict") and state.get("rewarder") is not None:
-            reward_fn.load_state_dict(state["rewarder"])
-        ckpt.set_global_rng_state(state["rng"])
-        ckpt.set_env_rng_state(env, state["env_rng"])
-        ckpt.set_env_rng_state(eval_env, state["eval_env_rng"])
+        restore(state, replay=replay, reward_fn=reward_fn, env=env, eval_env=eval_env)
         if finished:  # nothing to train; the agent above is the final one (a run killed before its summary ends here)
             return _finished_summary(out, counters, repeat)
         if on_resume is not None:
             on_resume()
-        ckpt.truncate_csv(eval_path, counters["eval_rows"])
-        ckpt.truncate_csv(train_path, counters["train_rows"])
+        ckpt.truncate_csv(os.path.join(out, "eval.csv"), counters["eval_rows"])
+        ckpt.truncate_csv(os.path.join(out, "train.csv"), counters["train_rows"])
         obs, _ = env.reset()
     else:
-        for path in (eval_path, train_path, ckpt_path):
-            if os.path.exists(path):
-                os.remove(path)
+        clear_run_files(out)
         obs, _ = env.reset(seed=config.seed)
         eval_env.reset(seed=config.seed + 10_000)
-    eval_log = CSVLog(eval_path, ["frame", "step", "episode", "eval_return", "wall_time", "fps"])
-    # TensorBoard, x axis = frames; after a resume, events past the checkpoint's frame are purged (the episode
-    # that ended at that frame, and an evaluation due there, were logged before the checkpoint and stay)
-    tb = SummaryWriter(os.path.join(out, "tb"), purge_step=counters["step"] * repeat + 1 if resume else None)
-    train_log = CSVLog(train_path, ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
+    logs = RunLogs(out, counters, purge_frame=counters["step"] * repeat + 1 if resume else None)
     total_steps = config.frames // repeat
     step, episode = counters["step"], counters["episode"]
     t0 = time.time() - counters["wall"]
@@ -216,12 +290,8 @@ def train(
 
     def save() -> None:
         counters.update(step=step, episode=episode, wall=time.time() - t0, last_eval=last_eval)
-        ckpt.save_atomic({
-            "agent": agent.state_dict(), "replay": replay.state_dict(),
-            "rewarder": reward_fn.state_dict() if hasattr(reward_fn, "state_dict") else None,
-            "rng": ckpt.global_rng_state(), "env_rng": ckpt.env_rng_state(env),
-            "eval_env_rng": ckpt.env_rng_state(eval_env), "counters": dict(counters),
-        }, ckpt_path)
+        ckpt.save_atomic(checkpoint_state(agent_state=agent.state_dict(), replay=replay, reward_fn=reward_fn, env=env,
+                                          eval_env=eval_env, counters=counters), ckpt_path)
 
     def run_eval() -> float:
         t = clock()
@@ -231,11 +301,7 @@ def train(
         return ret
 
     def log_eval(ret: float) -> None:
-        wall = time.time() - t0
-        eval_log.write({"frame": step * repeat, "step": step, "episode": episode, "eval_return": ret,
-                        "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
-        tb.add_scalar("eval/return", ret, step * repeat)
-        counters["eval_rows"] += 1
+        logs.eval(ret, frame=step * repeat, step=step, episode=episode, wall=time.time() - t0)
 
     bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True)
     metrics: dict[str, float] = {}
@@ -275,19 +341,9 @@ def train(
             times["rewarder"] += clock() - t
             replay.add_episode(obs=np.asarray(ep["obs"]), action=np.asarray(ep["action"]), reward=rewards,
                                next_obs=next_seq, terminated=bool(term))
-            wall = time.time() - t0
-            train_log.write({"frame": step * repeat, "step": step, "episode": episode, "true_return": float(true.sum()),
-                             "imitation_return": float(rewards.sum()) if reward_fn else "", "length": len(true),
-                             "wall_time": wall, "fps": step * repeat / max(wall, 1e-9)})
-            counters["train_rows"] += 1
-            tb.add_scalar("train/true_return", float(true.sum()), step * repeat)
-            tb.add_scalar("train/fps", step * repeat / max(wall, 1e-9), step * repeat)
-            if reward_fn is not None:
-                tb.add_scalar("train/imitation_return", float(rewards.sum()), step * repeat)
-                for k, v in getattr(reward_fn, "metrics", {}).items():  # solver diagnostics, discriminator losses
-                    tb.add_scalar(f"rewarder/{k}", v, step * repeat)
-            for k, v in metrics.items():
-                tb.add_scalar(f"agent/{k}", v, step * repeat)
+            logs.episode(frame=step * repeat, step=step, episode=episode, wall=time.time() - t0, true=true,
+                         rewards=None if reward_fn is None else rewards,
+                         rewarder_metrics=getattr(reward_fn, "metrics", {}), agent_metrics=metrics)
             episode += 1
             ep = {k: [] for k in ep}
             if step < total_steps and step * repeat >= counters["next_eval"]:  # due now: before a checkpoint here
@@ -313,9 +369,7 @@ def train(
         for sig, handler in old.items():
             signal.signal(sig, handler)
         bar.close()
-        tb.close()
-        eval_log.close()
-        train_log.close()
+        logs.close()
     wall = time.time() - t0
     summary = {"final_eval_return": final, "frames": step * repeat, "episodes": episode, "wall_time": wall,
                "fps": step * repeat / max(wall, 1e-9), "interrupted": interrupted, "last_metrics": metrics,

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-from dataclasses import asdict, fields
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,7 @@ from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train import table2
 from otil.train.loop import LoopConfig, train
-from otil.train.rundir import claim, prepare_new
+from otil.train.rundir import RunDirError, claim, prepare_new
 from otil.train.scores import normalized_score
 
 
@@ -102,6 +104,85 @@ def build(
     return env, eval_env, agent, replay, backbone, config
 
 
+@dataclass
+class Job:
+    """One run, built and checked but not started: what :func:`rl` and :func:`~otil.train.imitate.imitate`
+    hand to the loop (one at a time, or K seeds together: :func:`run_seeds`)."""
+
+    out: str
+    env: Any
+    eval_env: Any
+    agent: Any
+    replay: Any
+    loop: LoopConfig
+    backbone: str
+    start: Callable[[bool, bool], None]
+    """(resume, overwrite): refuse or clear the directory (:mod:`otil.train.rundir`) and write config.json"""
+    finish: Callable[[dict[str, Any]], dict[str, Any]]
+    """after training: the summary's extras and agent.pt; returns the summary"""
+    reward_fn: Any = None
+
+
+def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
+    """Train one run in its directory, held by this process for the whole run."""
+    with claim(job.out):
+        job.start(resume, overwrite)
+        summary = train(env=job.env, eval_env=job.eval_env, agent=job.agent, replay=job.replay, config=job.loop,
+                        out=job.out, reward_fn=job.reward_fn, progress=progress, resume=resume,
+                        on_resume=lambda: record_budget(job.out, job.loop.frames))
+        return job.finish(summary)
+
+
+def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrite: bool, progress: bool,
+              matmul_dtype: str = "float32") -> dict[str, Any]:
+    """Train the runs of K seeds (``OUT/seed_<s>``) in one process, one batched agent (:mod:`otil.train.seeds`).
+
+    Returns ``{"seeds", "runs", "summaries", ...}`` with the mean final return and the process's frames/s.
+    """
+    from otil.agents.batched import MATMUL_DTYPES, BatchedSAC
+    from otil.train.seeds import SeedRun, train_seeds, write_group
+
+    seeds = [j.loop.seed for j in jobs]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds lists a seed twice: {seeds}")
+    if jobs[0].backbone != "sac":
+        raise ValueError(f"--seeds trains SAC from states as one batched computation; {jobs[0].backbone} runs one "
+                         "seed per process: give --seed, or run the seeds side by side with otil sweep --workers")
+    if matmul_dtype not in MATMUL_DTYPES:
+        raise ValueError(f"--matmul-dtype must be one of {', '.join(MATMUL_DTYPES)}, got {matmul_dtype!r}")
+    with contextlib.ExitStack() as stack:
+        for j in jobs:
+            os.makedirs(j.out, exist_ok=True)
+            stack.enter_context(claim(j.out))
+        for j in jobs:
+            try:
+                j.start(resume, overwrite)
+            except RunDirError as exc:
+                raise RunDirError(f"{exc}; the whole group of seeds: otil {command} --resume {out}") from None
+        if not resume:
+            write_group(out, command=command, seeds=seeds, matmul_dtype=matmul_dtype)
+        a0, env = jobs[0].agent, jobs[0].env
+        agent = BatchedSAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0], seeds=seeds,
+                           config=a0.config, action_repeat=int(getattr(env, "action_repeat", 1)), device=str(a0.device),
+                           matmul_dtype=matmul_dtype)
+        agent.load_agents([j.agent for j in jobs])
+        np.random.seed(seeds[0])
+        torch.manual_seed(seeds[0])
+        runs = [SeedRun(out=j.out, env=j.env, eval_env=j.eval_env, replay=j.replay, reward_fn=j.reward_fn,
+                        seed=j.loop.seed) for j in jobs]
+        summaries = train_seeds(runs=runs, agent=agent, config=jobs[0].loop, progress=progress, resume=resume,
+                                on_resume=lambda: [record_budget(j.out, j.loop.frames) for j in jobs])
+        for i, j in enumerate(jobs):
+            agent.agent(i)  # seed i's weights into its plain agent (j.agent), which finish() saves as agent.pt
+        summaries = [j.finish(s) for j, s in zip(jobs, summaries)]
+    finals = [s.get("final_eval_return") for s in summaries]
+    done = [f for f in finals if f is not None]
+    return {"seeds": seeds, "runs": [j.out for j in jobs], "summaries": summaries, "out": out,
+            "final_eval_return": float(np.mean(done)) if len(done) == len(finals) else None,
+            "frames": summaries[0]["frames"], "fps": summaries[0].get("process_fps", summaries[0]["fps"]),
+            "interrupted": any(s.get("interrupted") for s in summaries)}
+
+
 def rl(
     *,
     env_id: str,
@@ -121,14 +202,34 @@ def rl(
     agent_overrides: dict[str, Any] | None = None,
     backbone: str | None = None,
     overwrite: bool = False,
+    seeds: list[int] | None = None,
+    matmul_dtype: str = "float32",
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
     SAC (or ``backbone="ddpg"``) from states, DrQ-v2 from pixels, DQN on Atari (see :func:`build`).
     ``resume=True`` continues the run in ``out`` from its last checkpoint (a finished run: nothing
     changes). A directory that already holds a run is refused unless ``resume`` or ``overwrite``
-    (:mod:`otil.train.rundir`); one process at a time writes it.
+    (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those seeds (SAC
+    from states) in this process as one batched computation, each a run of its own under
+    ``out/seed_<s>`` (:mod:`otil.train.seeds`; ``matmul_dtype="bfloat16"`` for the hidden layers'
+    products); ``seed`` is then unused.
     """
+    kw = dict(env_id=env_id, obs=obs, frames=frames, hidden_dim=hidden_dim, seed_frames=seed_frames,
+              eval_every=eval_every, eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every,
+              env_kwargs=env_kwargs, agent_overrides=agent_overrides, backbone=backbone)
+    if seeds is not None:
+        from otil.train.seeds import seed_dir
+
+        return run_seeds([rl_job(out=seed_dir(out, s), seed=s, **kw) for s in seeds], out=out, command="rl",
+                         resume=resume, overwrite=overwrite, progress=progress, matmul_dtype=matmul_dtype)
+    return run_job(rl_job(out=out, seed=seed, **kw), resume=resume, overwrite=overwrite, progress=progress)
+
+
+def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None,
+           seed_frames: int | None, eval_every: int, eval_episodes: int, device: str, checkpoint_every: int,
+           env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None, backbone: str | None) -> Job:
+    """The :class:`Job` of one ``otil rl`` run (see :func:`rl`)."""
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
@@ -141,17 +242,21 @@ def rl(
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
             "agent_overrides": dict(agent_overrides or {}), "backbone": backbone}
-    with claim(out):
+
+    def start(resume: bool, overwrite: bool) -> None:
         if not resume:
             prepare_new(out, overwrite=overwrite, command="rl")
             with open(os.path.join(out, "config.json"), "w") as f:
                 json.dump({"otil_version": __version__, "command": "rl", "args": args,
                            "obs": env.obs_kind if hasattr(env, "obs_kind") else obs, "agent": name,
                            "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
-        summary = train(env=env, eval_env=eval_env, agent=agent, replay=replay, config=loop, out=out,
-                        progress=progress, resume=resume, on_resume=lambda: record_budget(out, frames))
+
+    def finish(summary: dict[str, Any]) -> dict[str, Any]:
         save_agent(agent, out, summary)
-    return summary
+        return summary
+
+    return Job(out=out, env=env, eval_env=eval_env, agent=agent, replay=replay, loop=loop, backbone=name,
+               start=start, finish=finish)
 
 
 def save_agent(agent: Any, out: str, summary: dict[str, Any]) -> None:
@@ -192,14 +297,29 @@ def record_budget(run_dir: str, frames: int) -> None:
             json.dump(cfg, f, indent=2)
 
 
+def group_resume_args(run_dir: str, command: str, frames: int | None, device: str | None) -> dict[str, Any] | None:
+    """The arguments to resume a group of seeds (``run_dir/seeds.json``) with, or None for a single run."""
+    from otil.train.seeds import read_group, seed_dir
+
+    group = read_group(run_dir)
+    if group is None:
+        return None
+    if group.get("command") != command:
+        raise ValueError(f"{run_dir} holds seeds of 'otil {group.get('command')}', not 'otil {command}'")
+    args = resume_args(seed_dir(run_dir, group["seeds"][0]), command, frames, device)
+    return {**args, "seeds": group["seeds"], "matmul_dtype": group.get("matmul_dtype", "float32")}
+
+
 def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
               ) -> dict[str, Any]:
     """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with.
 
     ``frames``: a new budget (e.g. to train an expert further), at least the
     frames already run; the run goes on from its last checkpoint, finished or not.
+    A group of seeds (``otil rl --seeds``) continues as one.
     """
-    return rl(out=run_dir, progress=progress, resume=True, **resume_args(run_dir, "rl", frames, device))
+    args = group_resume_args(run_dir, "rl", frames, device) or resume_args(run_dir, "rl", frames, device)
+    return rl(out=run_dir, progress=progress, resume=True, **args)
 
 
 def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:

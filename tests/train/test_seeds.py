@@ -1,0 +1,133 @@
+"""Seeds in one process (otil.train.seeds): each seed a run of its own, as its separate run would be."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from otil.experiments.report import find_runs
+from otil.train import checkpoint as ckpt
+from otil.train.imitate import imitate
+from otil.train.run import rl
+
+DEMOS = os.path.join(os.path.dirname(__file__), "..", "..", "data", "demos", "cartpole_swingup.npz")
+KW = dict(env_id="dmc:cartpole_swingup", hidden_dim=32, seed_frames=1000, eval_every=1000, eval_episodes=1,
+          checkpoint_every=1000, progress=False)
+IMITATE = dict(env_id="dmc:cartpole_swingup", agent_overrides={"hidden_dim": 32, "seed_frames": 1000}, eval_every=1000,
+               eval_episodes=1, checkpoint_every=1000, progress=False)
+
+
+def rows(path, key):
+    with open(path) as f:
+        return [(int(r["frame"]), float(r[key])) for r in csv.DictReader(f)]
+
+
+def test_a_groups_seed_phase_is_each_seeds_separate_run(tmp_path):
+    # no learning within the budget: actions come from each seed's own generator, so every episode's true
+    # return must equal the separate run's exactly (same env seeds, same episode ends), and the evaluations
+    # of the same initial weights agree to float rounding (batched products)
+    kw = {**KW, "seed_frames": 3000}
+    g = rl(out=str(tmp_path / "g"), frames=2000, seeds=[3, 4], **kw)
+    assert g["seeds"] == [3, 4] and not g["interrupted"]
+    for s in (3, 4):
+        rl(out=str(tmp_path / f"s{s}"), frames=2000, seed=s, **kw)
+        run = tmp_path / "g" / f"seed_{s}"
+        assert rows(run / "train.csv", "true_return") == rows(tmp_path / f"s{s}" / "train.csv", "true_return")
+        got, want = rows(run / "eval.csv", "eval_return"), rows(tmp_path / f"s{s}" / "eval.csv", "eval_return")
+        assert [f for f, _ in got] == [f for f, _ in want] == [0, 1000, 2000]
+        assert [r for _, r in got] == pytest.approx([r for _, r in want], rel=1e-5)
+        mine, theirs = (ckpt.load(str(d / ckpt.CHECKPOINT))["replay"] for d in (run, tmp_path / f"s{s}"))
+        assert mine.keys() == theirs.keys()
+        for key, value in theirs.items():  # the same transitions went into the seed's replay
+            assert np.array_equal(mine[key], value), key
+        cfg = json.load(open(run / "config.json"))
+        assert cfg["command"] == "rl" and cfg["args"]["seed"] == s and "seeds" not in cfg["args"]
+        assert {"agent.pt", "checkpoint.pt", "summary.json", "tb"} <= set(os.listdir(run))
+        assert json.load(open(run / "summary.json"))["seeds_in_process"] == 2
+    assert json.load(open(tmp_path / "g" / "seeds.json")) == {"command": "rl", "seeds": [3, 4], "matmul_dtype": "float32"}
+    assert sorted(r.seed for r in find_runs([str(tmp_path / "g")])) == [3, 4]  # otil report reads them as runs
+
+
+def test_a_group_trained_further_on_resume_is_the_group_planned_that_long(tmp_path):
+    planned = rl(out=str(tmp_path / "planned"), frames=4000, seeds=[0, 1], **KW)
+    rl(out=str(tmp_path / "g"), frames=3000, seeds=[0, 1], **KW)
+    from otil.train.run import resume_rl
+
+    resumed = resume_rl(str(tmp_path / "g"), frames=4000, progress=False)
+    assert [s["final_eval_return"] for s in resumed["summaries"]] == [s["final_eval_return"] for s in planned["summaries"]]
+    for s in (0, 1):
+        for name, key in (("eval.csv", "eval_return"), ("train.csv", "true_return")):
+            assert rows(tmp_path / "g" / f"seed_{s}" / name, key) == rows(tmp_path / "planned" / f"seed_{s}" / name, key)
+        assert json.load(open(tmp_path / "g" / f"seed_{s}" / "config.json"))["extended_from"] == [3000]
+
+
+def test_one_seed_resumes_alone_and_then_the_group_is_told_how_to_go_on(tmp_path):
+    from otil.train.run import resume_rl
+
+    rl(out=str(tmp_path / "g"), frames=2000, seeds=[0, 1], **KW)
+    alone = resume_rl(str(tmp_path / "g" / "seed_1"), frames=3000, progress=False)  # the plain loop, SAC's format
+    assert alone["frames"] == 3000 and alone["final_eval_return"] is not None
+    with pytest.raises(ValueError, match="different steps.*seed 0: 2000 frames, seed 1: 3000 frames.*alone"):
+        resume_rl(str(tmp_path / "g"), frames=4000, progress=False)
+
+
+def test_imitation_seeds_each_have_their_rewarder_demos_and_normalised_score(tmp_path):
+    res = imitate(out=str(tmp_path / "g"), demos=DEMOS, frames=2000, seeds=[0, 1], matmul_dtype="bfloat16", **IMITATE)
+    for s, summary in zip((0, 1), res["summaries"]):
+        run = tmp_path / "g" / f"seed_{s}"
+        cfg = json.load(open(run / "config.json"))
+        assert cfg["command"] == "train" and cfg["args"]["seed"] == s and cfg["demos"]["num_demos"] == 10
+        assert summary["normalized_return"] is not None and summary["expert_return"] > 800
+        imitation = [float(r["imitation_return"]) for r in csv.DictReader(open(run / "train.csv"))]
+        assert len(imitation) == 2 and all(v == v for v in imitation)  # an OT reward per episode, no NaN
+    assert json.load(open(tmp_path / "g" / "seeds.json"))["matmul_dtype"] == "bfloat16"
+
+
+def test_bad_groups_are_refused_with_what_to_do(tmp_path):
+    with pytest.raises(ValueError, match="trains SAC from states.*ddpg runs one seed per process"):
+        rl(out=str(tmp_path / "d"), frames=2000, seeds=[0, 1], backbone="ddpg", **KW)
+    with pytest.raises(ValueError, match="lists a seed twice"):
+        rl(out=str(tmp_path / "t"), frames=2000, seeds=[0, 0], **KW)
+    with pytest.raises(ValueError, match="--video is not written with --seeds"):
+        imitate(out=str(tmp_path / "v"), demos=DEMOS, frames=2000, seeds=[0, 1], video=True, **IMITATE)
+    rl(out=str(tmp_path / "g"), frames=1000, seeds=[0, 1], **KW)
+    with pytest.raises(ValueError, match=r"already holds a run.*the whole group of seeds: otil rl --resume"):
+        rl(out=str(tmp_path / "g"), frames=1000, seeds=[0, 1], **KW)
+
+
+ARGS = ["--env", "dmc:cartpole_swingup", "--frames", "6000", "--hidden-dim", "32", "--seed-frames", "1000",
+        "--eval-every", "2000", "--eval-episodes", "1", "--checkpoint-every", "1000", "--seeds", "0,1", "--no-progress"]
+
+
+def otil(*args):
+    return subprocess.Popen([sys.executable, "-m", "otil.cli", "rl", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+
+
+def test_a_group_stopped_by_sigterm_resumes_with_every_seeds_frame_sequence(tmp_path):
+    ref, run = str(tmp_path / "ref"), str(tmp_path / "run")
+    assert otil("--out", ref, *ARGS).wait(timeout=300) == 0
+    p = otil("--out", run, *ARGS)
+    t = time.time()
+    while not os.path.exists(os.path.join(run, "seed_1", ckpt.CHECKPOINT)):
+        assert time.time() - t < 120
+        time.sleep(0.05)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=300) == 130
+    steps = {ckpt.load(os.path.join(run, f"seed_{s}", ckpt.CHECKPOINT))["counters"]["step"] for s in (0, 1)}
+    assert len(steps) == 1 and 0 < (step := steps.pop()) < 3000  # both seeds saved at the same step, before the end
+    for s in (0, 1):  # ... the step it stopped at: nothing trained after the stop is lost
+        summary = json.load(open(os.path.join(run, f"seed_{s}", "summary.json")))
+        assert summary["interrupted"] and summary["frames"] == 2 * step
+    assert otil("--resume", run, "--no-progress").wait(timeout=300) == 0
+    for s in (0, 1):
+        for name, key in (("eval.csv", "eval_return"), ("train.csv", "true_return")):
+            got, want = rows(os.path.join(run, f"seed_{s}", name), key), rows(os.path.join(ref, f"seed_{s}", name), key)
+            assert got == want  # no gap, no duplicate row, the same returns
