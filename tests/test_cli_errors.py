@@ -94,3 +94,22 @@ def test_malformed_demo_files_are_demo_errors(tmp_path, make, message):
     make(path)
     with pytest.raises(DemoError, match=message):
         load_demos(path)
+
+
+@pytest.mark.parametrize("command, flags, message", [
+    ("rl", ["--matmul-dtype", "bfloat16"], "--matmul-dtype sets the products of a batched group of seeds; add --seeds"),
+    ("rl", ["--seeds", "0-2", "--seed", "4"], "give --seed (one run) or --seeds (several in one process), not both"),
+    ("rl", ["--seeds", "0,0"], "--seeds lists a seed twice"),
+    ("train", ["--seeds", "0-1", "--backbone", "ddpg"], "ddpg runs one seed per process"),
+])
+def test_bad_seed_groups_are_one_line(tmp_path, capsys, command, flags, message):
+    demos = ["--demos", SHIPPED_DEMOS] if command == "train" else []
+    out = tmp_path / "g"
+    assert main([command, "--env", ENV, *demos, "--out", str(out), "--frames", "1000", "--no-progress", *flags]) == 2
+    assert message in capsys.readouterr().err
+    assert not (out / "seed_0" / "config.json").exists()
+
+
+def test_a_group_resumes_only_with_the_flags_a_resume_takes(tmp_path, capsys):
+    assert main(["rl", "--resume", str(tmp_path), "--seeds", "0-2"]) == 2
+    assert "--seeds cannot change a run being resumed" in capsys.readouterr().err
