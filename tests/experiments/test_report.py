@@ -80,7 +80,7 @@ def test_report_leaves_out_runs_that_have_not_finished(tmp_path):
     res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
     (row,) = res["rows"]
     assert row["seeds"] == 2 and row["final_return"] == pytest.approx(80.0) and row["unfinished"] == 0
-    assert row["frames_to_90"] == [20, None]
+    assert row["frames_to_90"] == [20, None] and row["median_frames_to_90"] is None
     assert sorted(os.path.basename(p) for p in res["left_out"]) == ["s2", "s3"]
     assert "left out" in (tmp_path / "rep" / "summary.md").read_text()
     res = report([str(tmp_path / "runs")], str(tmp_path / "rep2"), partial=True)
@@ -162,3 +162,12 @@ def test_runs_of_one_method_with_different_overrides_are_not_averaged_together(t
     _override_run(tmp_path / "f" / "s0", 0, agent=shared, backbone="ddpg")
     assert sorted(r.method for r in find_runs([str(tmp_path / d) for d in "def"])) == [
         "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0003"]
+
+
+def test_median_frames_to_90_counts_a_seed_that_never_got_there_as_later_than_any():
+    from otil.experiments.report import median_hit
+
+    assert median_hit([80_000, None, 100_000]) == 100_000  # 2 of 3 got there: the median is defined
+    assert median_hit([65_000, 85_000, 65_000]) == 65_000
+    assert median_hit([80_000, None, None]) is None  # 1 of 3: the median seed never got there
+    assert median_hit([10, None]) is None and median_hit([]) is None

@@ -69,6 +69,14 @@ class Run:
         return normalized_score(ret, self.expert_return, self.random_return)
 
 
+def median_hit(hits: list[int | None]) -> float | None:
+    """The median over seeds of the first frame at 0.9, a seed that never got there counting as later than
+    any (right-censored): defined once more than half the seeds got there (2 of 3), None before."""
+    t = np.sort(np.array([np.inf if h is None else h for h in hits], dtype=float))
+    med = float(np.median(t)) if len(t) else np.inf
+    return med if np.isfinite(med) else None
+
+
 def find_runs(paths: list[str]) -> list[Run]:
     """Every run directory at or below ``paths`` (a run dir has config.json and eval.csv)."""
     runs: list[Run] = []
@@ -200,7 +208,7 @@ def summarize(runs: list[Run]) -> list[dict[str, Any]]:
             row.update(expert_return=float(rs[0].expert_return), random_return=rs[0].random_return,
                        normalized=float(nm), normalized_ci=[float(nlo), float(nhi)],
                        frames_to_90=hits, reached_90=f"{len(reached)}/{len(rs)}",
-                       median_frames_to_90=float(np.median(reached)) if len(reached) == len(rs) else None)
+                       median_frames_to_90=median_hit(hits))
         rows.append(row)
     return rows
 
