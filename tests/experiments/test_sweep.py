@@ -346,3 +346,44 @@ def test_ray_engine_on_a_real_local_instance_stops_and_resumes(tmp_path):
     assert res["counts"]["done"] == 3, sw.load_manifest(out)
     for cid in stopped:
         assert "resuming" in open(os.path.join(out, m["cells"][cid]["dir"], "log.txt")).read()
+
+
+def test_batch_seeds_groups_the_cells_that_differ_only_in_their_seed():
+    cells = {}
+    for method in ("otil", "pwil"):
+        for seed in (2, 0, 1):
+            cells[f"{method}{seed}"] = {"params": {"env_id": ENV, "obs": "states", "method": method, "seed": seed,
+                                                  "backbone": None}}
+    cells["ddpg0"] = {"params": {"env_id": ENV, "obs": "states", "method": "otil", "seed": 0, "backbone": "ddpg"}}
+    cells["ddpg1"] = {"params": {"env_id": ENV, "obs": "states", "method": "otil", "seed": 1, "backbone": "ddpg"}}
+    cells["px0"] = {"params": {"env_id": ENV, "obs": "pixels", "method": "otil", "seed": 0, "backbone": None}}
+    units = sw.seed_units([(cid, f"/d/{cid}") for cid in cells], cells)
+    assert sorted([cid for cid, _ in u] for u in units) == [
+        ["ddpg0"], ["ddpg1"], ["otil0", "otil1", "otil2"], ["pwil0", "pwil1", "pwil2"], ["px0"]]
+
+
+def test_a_batched_sweep_stops_and_resumes_each_seed_as_its_own_cell(tmp_path):
+    out = str(tmp_path / "s")
+    proc = _sweep_process(out, "--batch-seeds")  # 3 seeds: one process
+    _wait(lambda: os.path.exists(os.path.join(out, sw.MANIFEST)) and any(
+        os.path.exists(os.path.join(out, c["dir"], "checkpoint.pt")) for c in sw.load_manifest(out)["cells"].values()))
+    proc.send_signal(signal.SIGINT)
+    text = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 130, text
+    assert "3 cell(s) to run in 1 process(es), seeds batched" in text
+    m = sw.load_manifest(out)
+    assert set(states(m).values()) == {"interrupted"}
+    stopped = {json.load(open(os.path.join(out, c["dir"], "summary.json")))["frames"] for c in m["cells"].values()}
+    assert len(stopped) == 1 and 0 < stopped.pop() < 3000  # the seeds stopped together, mid-run
+    res = sw.resume(out, progress=False, batch_seeds=True)
+    assert res["counts"]["done"] == 3
+    m = sw.load_manifest(out)
+    dirs = sorted((c["params"]["seed"], os.path.join(out, c["dir"])) for c in m["cells"].values())
+    assert "resuming 3 seeds in one process" in open(os.path.join(dirs[0][1], "log.txt")).read()
+    assert "trained in one process with" in open(os.path.join(dirs[1][1], "log.txt")).read()
+    for seed, run_dir in dirs:
+        assert json.load(open(os.path.join(run_dir, "config.json")))["args"]["seed"] == seed
+        assert json.load(open(os.path.join(run_dir, "summary.json")))["seeds_in_process"] == 3
+        frames = [int(r.split(",")[0]) for r in open(os.path.join(run_dir, "train.csv")).read().split()[1:]]
+        assert frames == [1000, 2000, 3000]  # one row per episode: no gap, no duplicate
+    assert all(c["attempts"] == 2 and c["final_return"] is not None for c in m["cells"].values())

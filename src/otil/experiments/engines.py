@@ -1,7 +1,8 @@
 """Running a sweep's cells: each in a fresh process, on a local pool or as Ray tasks, stopped by signal or STOP file.
 
 ``local`` is a pool of ``workers`` processes on this machine, ``threads`` torch threads each; ``ray``
-submits each cell as a Ray task with ``cpus`` CPUs and ``gpus`` GPUs. Both report to the sweep through
+submits each cell as a Ray task with ``cpus`` CPUs and ``gpus`` GPUs. A process runs one cell, or with
+``--batch-seeds`` the cells that differ only in their seed as one group (:data:`Unit`). Both report to the sweep through
 ``on_event(cell_id, "running" | "finished", outcome)`` and ``tick(active run dirs)``.
 """
 
@@ -22,8 +23,24 @@ from otil.experiments.manifest import STOP, cell_status
 ENGINES = ("local", "ray")
 
 
-def _cell_command(run_dir: str, threads: int) -> list[str]:
+#: what one process runs: (cell id, run dir) of one cell, or of cells differing only in seed (--batch-seeds)
+Unit = list[tuple[str, str]]
+
+
+def _cell_command(unit: Unit, threads: int) -> list[str]:
+    if len(unit) > 1:
+        return [sys.executable, "-m", "otil.experiments.cell", "--seeds", str(threads), *(d for _, d in unit)]
+    run_dir = unit[0][1]
     return [sys.executable, "-m", "otil.experiments.cell", os.path.join(run_dir, "params.json"), run_dir, str(threads)]
+
+
+def _open_log(unit: Unit) -> Any:
+    """The log of a unit's process: its first cell's log.txt (the others' say where it is)."""
+    first = unit[0][1]
+    for _, run_dir in unit[1:]:
+        with open(os.path.join(run_dir, "log.txt"), "a") as f:
+            f.write(f"otil cell: trained in one process with {first}; its log.txt has the output\n")
+    return open(os.path.join(first, "log.txt"), "a")
 
 
 def _thread_env(threads: int) -> dict[str, str]:
@@ -105,43 +122,45 @@ class Stopper:
 Event = Callable[[str, str, dict[str, Any]], None]
 
 
-def run_local(jobs: list[tuple[str, str]], *, workers: int, threads: int, stopper: Stopper, on_event: Event,
+def run_local(units: list[Unit], *, workers: int, threads: int, stopper: Stopper, on_event: Event,
                tick: Callable[[dict[str, str]], None]) -> None:
-    """A pool of ``workers`` cell processes; ``jobs`` are (cell id, run dir)."""
-    queue = list(jobs)
-    running: dict[str, tuple[subprocess.Popen, str, Any]] = {}
+    """A pool of ``workers`` processes, one per unit (a cell, or a group of seeds: :data:`Unit`)."""
+    queue = list(units)
+    running: dict[int, tuple[subprocess.Popen, Unit, Any]] = {}
     signalled = 0
     while running or (queue and not stopper.count):
         while queue and len(running) < workers and not stopper.count:
-            cid, run_dir = queue.pop(0)
-            log = open(os.path.join(run_dir, "log.txt"), "a")
-            proc = _spawn(_cell_command(run_dir, threads), log, _thread_env(threads))
-            running[cid] = (proc, run_dir, log)
-            on_event(cid, "running", {})
+            unit = queue.pop(0)
+            log = _open_log(unit)
+            proc = _spawn(_cell_command(unit, threads), log, _thread_env(threads))
+            running[proc.pid] = (proc, unit, log)
+            for cid, _ in unit:
+                on_event(cid, "running", {})
         if stopper.count > signalled:
             signalled = stopper.count
             for proc, _, _ in running.values():
                 proc.send_signal(signal.SIGINT if signalled == 1 else signal.SIGKILL)
-        for cid in [c for c, (proc, _, _) in running.items() if proc.poll() is not None]:
-            proc, run_dir, log = running.pop(cid)
+        for pid in [p for p, (proc, _, _) in running.items() if proc.poll() is not None]:
+            proc, unit, log = running.pop(pid)
             log.close()
-            on_event(cid, "finished", outcome(run_dir, proc.returncode, stopper.count > 0))
-        tick({cid: run_dir for cid, (_, run_dir, _) in running.items()})
+            for cid, run_dir in unit:
+                on_event(cid, "finished", outcome(run_dir, proc.returncode, stopper.count > 0))
+        tick({cid: run_dir for _, unit, _ in running.values() for cid, run_dir in unit})
         time.sleep(0.2)
 
 
-def _ray_cell(run_dir: str, threads: int) -> int:
-    """A Ray task: run one cell in its own process (this node's Python).
+def _ray_cell(unit: Unit, threads: int) -> int:
+    """A Ray task: run one unit (a cell, or a group of seeds) in its own process (this node's Python).
 
     The sweep asks it to stop by writing ``run_dir/STOP`` (``ray.cancel`` does
     not interrupt a running task): the cell then gets SIGINT and checkpoints.
     """
-    stop = os.path.join(run_dir, STOP)
-    with open(os.path.join(run_dir, "log.txt"), "a") as log:
-        proc = _spawn(_cell_command(run_dir, threads), log, _thread_env(threads))
+    stops = [os.path.join(run_dir, STOP) for _, run_dir in unit]
+    with _open_log(unit) as log:
+        proc = _spawn(_cell_command(unit, threads), log, _thread_env(threads))
         try:
             while proc.poll() is None:
-                if os.path.exists(stop):
+                if any(os.path.exists(stop) for stop in stops):
                     proc.send_signal(signal.SIGINT)
                     proc.wait()
                     break
@@ -152,8 +171,9 @@ def _ray_cell(run_dir: str, threads: int) -> int:
     return int(proc.returncode)
 
 
-def run_ray(jobs: list[tuple[str, str]], *, address: str | None, cpus: float, gpus: float, threads: int,
+def run_ray(units: list[Unit], *, address: str | None, cpus: float, gpus: float, threads: int,
              stopper: Stopper, on_event: Event, tick: Callable[[dict[str, str]], None]) -> None:
+    """Each unit (a cell, or a group of seeds) as a Ray task with ``cpus`` CPUs and ``gpus`` GPUs."""
     try:
         import ray
     except ImportError as exc:
@@ -163,36 +183,47 @@ def run_ray(jobs: list[tuple[str, str]], *, address: str | None, cpus: float, gp
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
                  **({} if address else {"num_cpus": os.cpu_count()}))
     task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=0)(_ray_cell)
-    refs = {task.remote(run_dir, threads): (cid, run_dir) for cid, run_dir in jobs}
-    seen: set[str] = set()
+    refs = {task.remote(unit, threads): unit for unit in units}
+    seen: set[str] = set()  # the first cell id of each unit known to have started
     cancelled = 0
+
+    def report(unit: Unit, info: Callable[[str], dict[str, Any]]) -> None:
+        for cid, run_dir in unit:
+            on_event(cid, "finished", info(run_dir))
+
     try:
         while refs:
             if stopper.count > cancelled:
                 cancelled = stopper.count
-                for ref, (_, run_dir) in refs.items():
-                    open(os.path.join(run_dir, STOP), "w").close()  # running cells checkpoint and stop
+                for ref, unit in refs.items():
+                    for _, run_dir in unit:
+                        open(os.path.join(run_dir, STOP), "w").close()  # running cells checkpoint and stop
                     ray.cancel(ref, force=cancelled > 1)  # pending ones never start; a second Ctrl-C kills
             ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=0.5)
             for ref in ready:
-                cid, run_dir = refs.pop(ref)
+                unit = refs.pop(ref)
+                first = unit[0][0]
                 try:
                     rc: int | None = ray.get(ref)
                 except ray.exceptions.TaskCancelledError:
-                    if cid in seen:
-                        on_event(cid, "finished", {"state": "interrupted", "error": None})
+                    if first in seen:
+                        report(unit, lambda _d: {"state": "interrupted", "error": None})
                     continue  # never started: stays pending
                 except ray.exceptions.RayError as exc:
-                    on_event(cid, "finished", {"state": "failed", "error": f"ray: {type(exc).__name__}: {exc}"[:500]})
+                    err = {"state": "failed", "error": f"ray: {type(exc).__name__}: {exc}"[:500]}
+                    report(unit, lambda _d: err)
                     continue
-                if cid not in seen:
-                    on_event(cid, "running", {})
-                on_event(cid, "finished", outcome(run_dir, rc, stopper.count > 0))
-            for cid, run_dir in refs.values():
-                if cid not in seen and os.path.exists(os.path.join(run_dir, "log.txt")):
-                    seen.add(cid)
-                    on_event(cid, "running", {})
-            tick({cid: run_dir for cid, run_dir in refs.values() if cid in seen})
+                if first not in seen:
+                    for cid, _ in unit:
+                        on_event(cid, "running", {})
+                report(unit, lambda d: outcome(d, rc, stopper.count > 0))
+            for unit in refs.values():
+                first, first_dir = unit[0]
+                if first not in seen and os.path.exists(os.path.join(first_dir, "log.txt")):
+                    seen.add(first)
+                    for cid, _ in unit:
+                        on_event(cid, "running", {})
+            tick({cid: run_dir for unit in refs.values() if unit[0][0] in seen for cid, run_dir in unit})
     finally:
         if started_here:
             ray.shutdown()

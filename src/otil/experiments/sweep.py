@@ -33,7 +33,9 @@ machine, ``threads`` torch threads each; ``ray`` submits each cell as a Ray
 task with ``cpus_per_run`` CPUs and ``gpus_per_run`` GPUs (fractions let runs
 share a GPU) to the cluster at ``address`` (None starts a local instance). On
 a multi-machine cluster the sweep directory and the demos must be on a
-filesystem every node sees, and every node needs otil installed.
+filesystem every node sees, and every node needs otil installed. With ``batch_seeds``
+(``--batch-seeds``) the cells that differ only in their seed (SAC from states) run as one process,
+a batched group of seeds (:mod:`otil.train.seeds`), on either engine.
 
 Modules: :mod:`~otil.experiments.grid` plans (grid, checks, demos, cell ids),
 :mod:`~otil.experiments.manifest` keeps the manifest and the lock, :mod:`~otil.experiments.engines`
@@ -66,8 +68,12 @@ def run(
     gpus_per_run: float = 0,
     progress: bool = True,
     only: list[str] | None = None,
+    batch_seeds: bool = False,
 ) -> dict[str, Any]:
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
+
+    ``batch_seeds``: cells that differ only in their seed (SAC from states) run in one process as one
+    batched group of seeds (:mod:`otil.train.seeds`), each still its own cell and run directory.
 
     Returns the counts per state, the cells' ids by state and the sweep's wall time. Holds the
     sweep's lock throughout: a second process running or planning the same sweep is refused.
@@ -79,11 +85,29 @@ def run(
         raise SweepError(f"{out} has no cells; give --grid or --suite")
     with locked(out):
         return _run(out, engine=engine, workers=workers, threads=threads, address=address, cpus_per_run=cpus_per_run,
-                    gpus_per_run=gpus_per_run, progress=progress, only=only)
+                    gpus_per_run=gpus_per_run, progress=progress, only=only, batch_seeds=batch_seeds)
+
+
+def batchable(params: dict[str, Any]) -> bool:
+    """Whether a cell's run can join a batched group of seeds: SAC from states (``otil train --seeds``)."""
+    return (params.get("obs") == "states" and params.get("backbone") in (None, "sac")
+            and not str(params.get("env_id", "")).startswith("atari:") and not params.get("video"))
+
+
+def seed_units(jobs: list[tuple[str, str]], cells: dict[str, Any]) -> list[list[tuple[str, str]]]:
+    """``jobs`` (cell id, run dir) grouped into the units a process runs: the batchable cells that differ
+    only in their seed together (in seed order), every other cell alone."""
+    units: dict[str, list[tuple[str, str]]] = {}
+    for cid, run_dir in jobs:
+        p = cells[cid]["params"]
+        key = json.dumps({k: v for k, v in p.items() if k != "seed"}, sort_keys=True, default=str) if batchable(p) else cid
+        units.setdefault(key, []).append((cid, run_dir))
+    return [sorted(u, key=lambda job: cells[job[0]]["params"]["seed"]) for u in units.values()]
 
 
 def _run(out: str, *, engine: str, workers: int | None, threads: int | None, address: str | None,
-         cpus_per_run: float, gpus_per_run: float, progress: bool, only: list[str] | None) -> dict[str, Any]:
+         cpus_per_run: float, gpus_per_run: float, progress: bool, only: list[str] | None,
+         batch_seeds: bool) -> dict[str, Any]:
     manifest = load_manifest(out)  # under the lock: what is on disk now, not what was read before it
     cpu = os.cpu_count() or 1
     workers = max(1, workers or int(cpu // max(cpus_per_run, 1)))
@@ -126,17 +150,19 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
             bar.finished(cid, info, frames=cell["params"]["frames"], wall_s=cell["wall_s"])
         save_manifest(out, manifest)
 
+    units = seed_units(jobs, manifest["cells"]) if batch_seeds else [[job] for job in jobs]
     if not progress:
         how = (f"local, {workers} at a time" if engine == "local"
                else f"ray, {cpus_per_run:g} CPU and {gpus_per_run:g} GPU per run")
-        print(f"sweep {out}: {len(jobs)} cell(s) to run, {skipped} finished already ({how}, "
+        grouped = f" in {len(units)} process(es), seeds batched" if batch_seeds else ""
+        print(f"sweep {out}: {len(jobs)} cell(s) to run{grouped}, {skipped} finished already ({how}, "
               f"{threads} thread(s) each)", flush=True)
     try:
         with Stopper() as stopper:
             if engine == "local":
-                run_local(jobs, workers=workers, threads=threads, stopper=stopper, on_event=on_event, tick=bar.tick)
+                run_local(units, workers=workers, threads=threads, stopper=stopper, on_event=on_event, tick=bar.tick)
             else:
-                run_ray(jobs, address=address, cpus=cpus_per_run, gpus=gpus_per_run, threads=threads,
+                run_ray(units, address=address, cpus=cpus_per_run, gpus=gpus_per_run, threads=threads,
                          stopper=stopper, on_event=on_event, tick=bar.tick)
             stopped = stopper.count > 0
     finally:
