@@ -130,6 +130,14 @@ def _seeds_flags(parser: argparse.ArgumentParser) -> None:
                         "CPUs with AMX and on GPUs; weights, gradients and Adam stay float32)")
 
 
+def _config_flag(parser: argparse.ArgumentParser) -> None:
+    """--config of ``otil rl`` and ``otil train`` (:mod:`otil.cli_config`)."""
+    parser.add_argument("--config", metavar="FILE",
+                        help="settings from a JSON, YAML or TOML file, under the flags given here: the flags by name "
+                        "(hidden-dim: 256, agent: {tau: 0.005}), or a run's own config.json, which starts that run "
+                        "again (add --seed N for another seed)")
+
+
 def _print_seeds(summary: dict) -> None:
     for s, run, one in zip(summary["seeds"], summary["runs"], summary["summaries"]):
         extra = f", normalised {one['normalized_return']:.2f}" if one.get("normalized_return") is not None else ""
@@ -397,7 +405,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from otil.experiments import sweep as sw
 
     engine = dict(engine=args.engine, workers=args.workers, threads=args.threads_per_run, address=args.address,
-                  cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress)
+                  cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress,
+                  batch_seeds=args.batch_seeds)
     if args.resume:
         res = sw.resume(args.resume, **engine)
     else:
@@ -506,6 +515,7 @@ def _add_rl(sub: Any) -> None:
                     "nothing changes unless --frames asks for more)")
     rl.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     _seeds_flags(rl)
+    _config_flag(rl)
     _rl_flags(rl)
     rl.set_defaults(func=_rl, subparser=rl)
 
@@ -564,7 +574,8 @@ def _add_train(sub: Any) -> None:
         "  otil train ... --cost euclidean                 # Figure 7's ablation\n"
         "  otil train ... --obs pixels --hidden-dim 256    # DrQ-v2 from pixels (CPU-sized)\n"
         "  otil train --resume runs/otil                   # continue after a stop\n"
-        "  otil train ... --seeds 0-9 --out runs/otil10    # 10 seeds in one process, runs/otil10/seed_<s>")
+        "  otil train ... --seeds 0-9 --out runs/otil10    # 10 seeds in one process, runs/otil10/seed_<s>\n"
+        "  otil train --config runs/otil/config.json --seed 1 --out runs/otil_s1   # the same run, another seed")
     tr.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
     tr.add_argument("--demos", help="demonstration set (.npz from 'otil demos')")
     tr.add_argument("--method", default="otil", help="otil (default), pwil, sil, gwil, gdtw (the paper), dac, or "
@@ -579,6 +590,7 @@ def _add_train(sub: Any) -> None:
                     "nothing changes unless --frames asks for more)")
     tr.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     _seeds_flags(tr)
+    _config_flag(tr)
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
@@ -728,6 +740,10 @@ def _add_sweep(sub: Any) -> None:
     sw.add_argument("--address", help="ray: address of a running cluster (default: start a local one)")
     sw.add_argument("--cpus-per-run", type=float, default=1, help="CPUs per run (default 1)")
     sw.add_argument("--gpus-per-run", type=float, default=0, help="ray: GPUs per run; fractions share a GPU")
+    sw.add_argument("--batch-seeds", action="store_true",
+                    help="run the cells that differ only in their seed (SAC from states) in one process as one "
+                    "batched group of seeds (as otil train --seeds; each stays its own cell and run directory); "
+                    "a group takes one worker and --threads-per-run threads")
     sw.add_argument("--dry-run", action="store_true", help="list the cells and stop")
     sw.add_argument("--no-progress", action="store_true", help="one line per finished cell instead of a bar")
     sw.set_defaults(func=_sweep)
@@ -806,7 +822,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from otil.ot import OTInputError
     from otil.rewards import RewarderInputError
 
+    given = list(sys.argv[1:] if argv is None else argv)
     try:
+        if args.command in ("rl", "train", "expert", "sweep", "quickstart"):  # what a run's config.json records
+            from otil.train.provenance import set_command_line
+
+            set_command_line(["otil", *given])
+        if getattr(args, "config", None):
+            from otil.cli_config import apply_config
+
+            apply_config(args, given[given.index(args.command) + 1:], reward_flags=REWARD_FLAGS)
         return int(args.func(args))
     except (DemoError, EnvError, OTInputError, RewarderInputError, ValueError) as exc:  # SweepError too
         print(f"otil {args.command}: error: {exc}", file=sys.stderr)

@@ -4,6 +4,7 @@
     env = otil.envs.make("dmc:walker_walk", obs="pixels")     # (9, 84, 84) uint8
     env = otil.envs.make("atari:Pong")                         # (4, 84, 84) uint8
     env = otil.envs.make("gym:Pendulum-v1")
+    env = gymnasium.make("otil/dmc-cartpole_swingup-v0")     # the same, by gymnasium id (registration)
 
 Every environment has ``env.action_repeat`` (frames per agent step: 2 for DMC,
 4 for Atari, 1 for gym), so a training loop counts frames = steps x
@@ -28,6 +29,15 @@ def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.E
     """Build ``env_id`` (``dmc:<domain>_<task>``, ``atari:<Game>``, ``gym:<id>``).
 
     ``obs`` is "states" or "pixels"; None takes the natural one (pixels for Atari, states otherwise).
+    ``seed`` seeds the environment's own generator (episode initial states). The other keyword
+    arguments are the environment's:
+
+    - DMC (:class:`otil.envs.dmc.DMCEnv`): ``action_repeat`` (2), ``frame_stack`` (3, pixels),
+      ``size`` (84, pixels), ``camera`` (the domain's usual one), ``record_pixels`` (False: put the
+      3 x 84 x 84 frame into ``info`` on states).
+    - Atari (:func:`otil.envs.atari.make_atari`): ``frame_stack`` (4), ``noop_max`` (30),
+      ``max_episode_frames`` (108000); grey 84 x 84 frames, 4 frames per agent step.
+    - gym (:func:`otil.envs.gym_env.make_gym`): passed on to ``gymnasium.make``.
     """
     if not isinstance(env_id, str) or ":" not in env_id:
         raise EnvError(f"environment id {env_id!r} must look like PREFIX:NAME with PREFIX in {', '.join(PREFIXES)} "
@@ -49,4 +59,8 @@ def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.E
     raise EnvError(f"unknown environment prefix {prefix!r} in {env_id!r}; valid: {', '.join(PREFIXES)}")
 
 
-__all__ = ["EnvError", "OBS_KINDS", "PREFIXES", "make"]
+from otil.envs.registration import gym_id, register_envs  # noqa: E402
+
+register_envs()  # gym.make("otil/dmc-cartpole_swingup-v0") and the other ids (otil.envs.registration)
+
+__all__ = ["EnvError", "OBS_KINDS", "PREFIXES", "gym_id", "make", "register_envs"]

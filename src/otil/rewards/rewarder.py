@@ -227,6 +227,16 @@ class Rewarder:
         self._band: tuple[int, Tensor] | None = None  # (agent length, (N, n, M) band mask)
         self.last_info: dict[str, Any] = {}
 
+    def __repr__(self) -> str:
+        """The resolved config (every choice of Table 1 as this rewarder applies it) and the demos it holds."""
+        cfg = self.config.to_dict()
+        preset = cfg.pop("preset")
+        choices = ", ".join(f"{k}={v!r}" for k, v in cfg.items() if v is not None)
+        lengths = sorted({len(d) for d in self.demos})
+        steps = f"{lengths[0]}" if len(lengths) == 1 else f"{lengths[0]}-{lengths[-1]}"
+        return (f"Rewarder(preset={preset!r}, demos={len(self.demos)} x {steps} steps of {self.obs_shape}, "
+                f"device={str(self.device)!r}, {choices})")
+
     # -- the pipeline ----------------------------------------------------
     def _check_agent(self, agent_obs: Any) -> np.ndarray:
         arr = agent_obs.detach().cpu().numpy() if isinstance(agent_obs, Tensor) else np.asarray(agent_obs)
@@ -314,6 +324,26 @@ class Rewarder:
         if c.tol is not None and c.solver in ("sinkhorn", "gw"):
             kw["tol"] = c.tol
         return kw
+
+    def solver_settings(self) -> dict[str, Any]:
+        """The solver's effective settings: its own defaults (``eps``, ``max_iter``, ``tol``, ...) with the
+        config's choices applied, as a run's config.json records them (a None in the config means the
+        solver's default, which this names). With ``eps_mode="relative"`` ``eps`` is the factor of the
+        episode's largest cost."""
+        import inspect
+
+        cfg = self.config
+        unbalanced = cfg.solver == "sinkhorn" and (cfg.tau_a is not None or cfg.tau_b is not None)
+        fn = ot.sinkhorn_unbalanced if unbalanced else getattr(ot, cfg.solver)
+        out = {k: p.default for k, p in inspect.signature(fn).parameters.items()
+               if k in ("eps", "gamma", "max_iter", "tol", "tau", "tau_a", "tau_b", "method")
+               and p.default is not inspect.Parameter.empty}
+        kw = self._solver_kwargs()
+        kw.pop("warn", None)
+        out.update(kw)
+        if unbalanced:
+            out.update(tau_a=cfg.tau_a, tau_b=cfg.tau_b)
+        return {"solver": cfg.solver, **out, **({"eps_mode": "relative"} if cfg.eps_mode == "relative" else {})}
 
     @torch.no_grad()
     def __call__(self, agent_obs: Any) -> np.ndarray:

@@ -33,6 +33,7 @@ from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
 from otil.train import table2
 from otil.train.loop import LoopConfig, write_summary
+from otil.train.provenance import provenance
 from otil.train.rundir import prepare_new
 from otil.train.scores import normalized_score, random_return
 from otil.train.run import Job, build, group_resume_args, resume_args, run_job, run_seeds, save_agent
@@ -186,6 +187,7 @@ def imitate(
     overwrite: bool = False,
     seeds: list[int] | None = None,
     matmul_dtype: str = "float32",
+    seed_dirs: list[str] | None = None,
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
@@ -203,6 +205,7 @@ def imitate(
     ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those
     seeds (SAC from states) in this process as one batched computation, each a run of its own under
     ``out/seed_<s>`` with its own rewarder (:mod:`otil.train.seeds`); ``seed`` is then unused.
+    ``seed_dirs``: the seeds' run directories instead (a sweep's cells; no ``out/seeds.json``).
     """
     kw = dict(env_id=env_id, demos=demos, method=method, obs=obs, frames=frames, eval_every=eval_every,
               eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every, video=video,
@@ -211,9 +214,12 @@ def imitate(
     if seeds is not None:
         from otil.train.seeds import seed_dir
 
-        return run_seeds([imitate_job(out=seed_dir(out, s), seed=s, **kw) for s in seeds], out=out,
+        if seed_dirs is not None and len(seed_dirs) != len(seeds):
+            raise ValueError(f"seed_dirs: one run directory per seed ({len(seeds)}), got {len(seed_dirs)}")
+        dirs = seed_dirs or [seed_dir(out, s) for s in seeds]
+        return run_seeds([imitate_job(out=d, seed=s, **kw) for s, d in zip(seeds, dirs)], out=out,
                          command="train", resume=resume, overwrite=overwrite, progress=progress,
-                         matmul_dtype=matmul_dtype)
+                         matmul_dtype=matmul_dtype, group_file=seed_dirs is None)
     return run_job(imitate_job(out=out, seed=seed, **kw), resume=resume, overwrite=overwrite, progress=progress)
 
 
@@ -273,7 +279,10 @@ def imitate_job(
         with open(config_path, "w") as f:
             json.dump({"otil_version": __version__, "command": "train", "args": args, "method": method,
                        "obs": obs, "setting": setting, "agent": name, "agent_config": asdict(agent_config),
-                       "rewarder": rconf, "loop": asdict(loop), "demos": identity}, f, indent=2)
+                       "rewarder": rconf, "loop": asdict(loop), "demos": identity,
+                       "effective": {"action_repeat": int(getattr(env, "action_repeat", 1)),
+                                     **({"solver": rewarder.solver_settings()} if hasattr(rewarder, "solver_settings") else {})},
+                       "provenance": provenance()}, f, indent=2)
 
     def finish(summary: dict[str, Any]) -> dict[str, Any]:
         if hasattr(rewarder, "non_converged"):  # solves that stopped at max_iter (the rewarder warned once)

@@ -20,6 +20,7 @@ from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train import table2
 from otil.train.loop import LoopConfig, train
+from otil.train.provenance import provenance
 from otil.train.rundir import RunDirError, claim, prepare_new
 from otil.train.scores import normalized_score
 
@@ -134,10 +135,12 @@ def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[
 
 
 def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrite: bool, progress: bool,
-              matmul_dtype: str = "float32") -> dict[str, Any]:
+              matmul_dtype: str = "float32", group_file: bool = True) -> dict[str, Any]:
     """Train the runs of K seeds (``OUT/seed_<s>``) in one process, one batched agent (:mod:`otil.train.seeds`).
 
-    Returns ``{"seeds", "runs", "summaries", ...}`` with the mean final return and the process's frames/s.
+    ``group_file``: write ``OUT/seeds.json``, which ``--resume OUT`` reads (a sweep, which keeps its
+    cells itself, does not). Returns ``{"seeds", "runs", "summaries", ...}`` with the mean final return
+    and the process's frames/s.
     """
     from otil.agents.batched import MATMUL_DTYPES, BatchedSAC
     from otil.train.seeds import SeedRun, train_seeds, write_group
@@ -158,8 +161,9 @@ def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrit
             try:
                 j.start(resume, overwrite)
             except RunDirError as exc:
-                raise RunDirError(f"{exc}; the whole group of seeds: otil {command} --resume {out}") from None
-        if not resume:
+                raise RunDirError(f"{exc}; the whole group of seeds: otil {command} --resume {out}"
+                                  if group_file else str(exc)) from None
+        if group_file and not resume:
             write_group(out, command=command, seeds=seeds, matmul_dtype=matmul_dtype)
         a0, env = jobs[0].agent, jobs[0].env
         agent = BatchedSAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0], seeds=seeds,
@@ -249,7 +253,9 @@ def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hi
             with open(os.path.join(out, "config.json"), "w") as f:
                 json.dump({"otil_version": __version__, "command": "rl", "args": args,
                            "obs": env.obs_kind if hasattr(env, "obs_kind") else obs, "agent": name,
-                           "agent_config": asdict(config), "loop": asdict(loop)}, f, indent=2)
+                           "agent_config": asdict(config), "loop": asdict(loop),
+                           "effective": {"action_repeat": int(getattr(env, "action_repeat", 1))},
+                           "provenance": provenance()}, f, indent=2)
 
     def finish(summary: dict[str, Any]) -> dict[str, Any]:
         save_agent(agent, out, summary)

@@ -1,0 +1,5 @@
+"""``python -m otil ...``: the ``otil`` command."""
+
+from otil.cli import main
+
+raise SystemExit(main())

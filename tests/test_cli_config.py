@@ -1,0 +1,92 @@
+"""otil train / rl --config FILE (otil.cli_config): files under flags, and a run's config.json run again."""
+
+import json
+import os
+
+import pytest
+
+from otil.cli import main
+from otil.train.quickstart import SHIPPED_DEMOS
+
+ENV = "dmc:cartpole_swingup"
+TINY = ["--frames", "2000", "--eval-every", "1000", "--eval-episodes", "1", "--no-progress"]
+
+
+def cfg(run):
+    with open(os.path.join(run, "config.json")) as f:
+        return json.load(f)
+
+
+def evals(run):
+    with open(os.path.join(run, "eval.csv")) as f:
+        return [line.split(",")[3] for line in f.read().split()[1:]]
+
+
+def test_a_runs_config_json_runs_it_again_exactly_and_with_another_seed(tmp_path):
+    a, b, c = (str(tmp_path / n) for n in "abc")
+    assert main(["rl", "--env", ENV, "--hidden-dim", "32", "--seed-frames", "1000", "--seed", "3",
+                 "--agent", "tau=0.02", "--lr", "3e-4", "--out", a, *TINY]) == 0
+    assert main(["rl", "--config", os.path.join(a, "config.json"), "--out", b, "--no-progress"]) == 0
+    assert cfg(b)["args"] == cfg(a)["args"] and evals(b) == evals(a)  # the same run: the same returns
+    assert main(["rl", "--config", os.path.join(a, "config.json"), "--out", c, "--seed", "4", "--no-progress"]) == 0
+    assert cfg(c)["args"] == {**cfg(a)["args"], "seed": 4}
+    prov = cfg(b)["provenance"]
+    assert prov["argv"] == ["otil", "rl", "--config", os.path.join(a, "config.json"), "--out", b, "--no-progress"]
+    assert prov["otil_version"] and prov["torch"] and "python" in prov and cfg(b)["effective"]["action_repeat"] == 2
+
+
+def test_a_train_config_json_keeps_its_reward_and_agent_overrides(tmp_path):
+    a, b, d, e = (str(tmp_path / n) for n in "abde")
+    common = ["--env", ENV, "--demos", SHIPPED_DEMOS, "--hidden-dim", "32", "--seed-frames", "1000", *TINY]
+    assert main(["train", *common, "--cost", "euclidean", "--top-k", "1", "--eps", "0.05", "--agent", "tau=0.02",
+                 "--frames", "1000", "--out", a]) == 0
+    assert main(["train", "--config", os.path.join(a, "config.json"), "--out", b, "--no-progress"]) == 0
+    assert cfg(b)["args"] == cfg(a)["args"]
+    assert cfg(b)["args"]["reward_overrides"] == {"cost": "euclidean", "top_k": 1, "eps": 0.05}
+    assert cfg(b)["effective"]["solver"] == {"solver": "sinkhorn", "eps": 0.05, "max_iter": 1000, "tol": 1e-3,
+                                             "method": "stabilized"}
+    assert main(["train", *common, "--method", "dac", "--dac", "lr=5e-5", "--frames", "1000", "--out", d]) == 0
+    assert main(["train", "--config", os.path.join(d, "config.json"), "--out", e, "--no-progress"]) == 0
+    assert cfg(e)["args"]["reward_overrides"] == {"lr": 5e-5} and cfg(e)["args"] == cfg(d)["args"]
+
+
+@pytest.mark.parametrize("name, text", [
+    ("c.yaml", "env: dmc:cartpole_swingup\nhidden-dim: 32\nseed_frames: 1000\nframes: 1000\nagent: {tau: 0.02}\n"),
+    ("c.toml", 'env = "dmc:cartpole_swingup"\nhidden-dim = 32\nseed_frames = 1000\nframes = 1000\nagent = ["tau=0.02"]\n'),
+    ("c.json", '{"env": "dmc:cartpole_swingup", "hidden_dim": 32, "seed-frames": 1000, "frames": 1000, '
+               '"agent": {"tau": 0.02}}'),
+])
+def test_a_file_of_flags_fills_what_the_command_line_does_not_give(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    out = str(tmp_path / "r")
+    assert main(["rl", "--config", str(path), "--frames", "2000", "--eval-episodes", "1", "--out", out,
+                 "--no-progress"]) == 0
+    args = cfg(out)["args"]
+    assert args["frames"] == 2000  # the flag wins over the file
+    assert args["hidden_dim"] == 32 and args["seed_frames"] == 1000 and args["agent_overrides"] == {"tau": 0.02}
+    assert args["eval_episodes"] == 1 and args["eval_every"] == 10_000  # a flag; the default where neither says
+
+
+@pytest.mark.parametrize("text, message", [
+    ("bogus: 1\n", "unknown setting(s) bogus for otil rl; valid:"),
+    ("obs: sideways\n", "obs must be one of states, pixels, got 'sideways'"),
+    ("env: [unclosed\n", "is not valid YAML"),
+    ("- a\n- b\n", "must hold a mapping of settings, not list"),
+    ("agent: 3\n", "agent takes a mapping (KEY: VALUE) or a list of 'KEY=VALUE'"),
+])
+def test_bad_config_files_are_one_line(tmp_path, capsys, text, message):
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    assert main(["rl", "--env", ENV, "--config", str(path), "--out", str(tmp_path / "r")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r" / "config.json").exists()
+
+
+def test_config_is_refused_with_resume_and_across_commands(tmp_path, capsys):
+    run = str(tmp_path / "a")
+    assert main(["rl", "--env", ENV, "--hidden-dim", "32", "--out", run, *TINY[:2], "--no-progress"]) == 0
+    assert main(["train", "--config", os.path.join(run, "config.json"), "--out", str(tmp_path / "b")]) == 2
+    assert "that config.json is of 'otil rl', not 'otil train'" in capsys.readouterr().err
+    assert main(["rl", "--resume", run, "--config", os.path.join(run, "config.json")]) == 2
+    assert "--config starts a run; --resume continues one" in capsys.readouterr().err
