@@ -101,6 +101,7 @@ def test_malformed_demo_files_are_demo_errors(tmp_path, make, message):
     ("rl", ["--seeds", "0-2", "--seed", "4"], "give --seed (one run) or --seeds (several in one process), not both"),
     ("rl", ["--seeds", "0,0"], "--seeds lists a seed twice"),
     ("train", ["--seeds", "0-1", "--backbone", "ddpg"], "ddpg runs one seed per process"),
+    ("rl", ["--wandb-project", "p"], "--wandb-project / --wandb-group / --wandb-name set up W&B logging; add --wandb"),
 ])
 def test_bad_seed_groups_are_one_line(tmp_path, capsys, command, flags, message):
     demos = ["--demos", SHIPPED_DEMOS] if command == "train" else []

@@ -96,7 +96,7 @@ def _rl(args: argparse.Namespace) -> int:
     else:
         summary = rl(env_id=args.env, out=args.out, frames=DEFAULT_FRAMES if args.frames is None else args.frames,
                      seed=args.seed, progress=not args.no_progress, overwrite=args.overwrite, **_seeds_kwargs(args),
-                     **_rl_kwargs(args, "rl"))
+                     **_wandb_kwargs(args), **_rl_kwargs(args, "rl"))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
         return 130
@@ -128,6 +128,28 @@ def _seeds_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--matmul-dtype", choices=["float32", "bfloat16"], default=None,
                         help="with --seeds: the hidden layers' products in float32 (default) or bfloat16 (faster on "
                         "CPUs with AMX and on GPUs; weights, gradients and Adam stay float32)")
+
+
+def _wandb_flags(parser: argparse.ArgumentParser) -> None:
+    """--wandb and its settings (``otil rl``, ``otil train``, ``otil sweep``; :mod:`otil.train.wandb_log`)."""
+    parser.add_argument("--wandb", action="store_true",
+                        help="also log to Weights & Biases (TensorBoard's scalars and the evaluation videos; "
+                        "WANDB_MODE=offline logs without a network); pip install 'otil[wandb]'")
+    parser.add_argument("--wandb-project", default=None, help="with --wandb: the W&B project (default otil)")
+    parser.add_argument("--wandb-group", default=None, help="with --wandb: the W&B group (a sweep: its directory's name)")
+    if parser.prog.split()[-1] != "sweep":
+        parser.add_argument("--wandb-name", default=None, help="with --wandb: the W&B run's name (default: the run "
+                            "directory's name)")
+
+
+def _wandb_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """``wandb`` settings of --wandb (none without it; its settings alone are refused)."""
+    keys = {"project": args.wandb_project, "group": args.wandb_group, "name": getattr(args, "wandb_name", None)}
+    if not args.wandb:
+        if any(v is not None for v in keys.values()):
+            raise ValueError("--wandb-project / --wandb-group / --wandb-name set up W&B logging; add --wandb")
+        return {}
+    return {"wandb": {k: v for k, v in keys.items() if v is not None} or {"project": "otil"}}
 
 
 def _config_flag(parser: argparse.ArgumentParser) -> None:
@@ -300,7 +322,7 @@ def _train(args: argparse.Namespace) -> int:
                           checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
                           reward_overrides=reward, backbone=args.backbone, overwrite=args.overwrite,
-                          **_seeds_kwargs(args))
+                          **_seeds_kwargs(args), **_wandb_kwargs(args))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
@@ -406,7 +428,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     engine = dict(engine=args.engine, workers=args.workers, threads=args.threads_per_run, address=args.address,
                   cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress,
-                  batch_seeds=args.batch_seeds)
+                  batch_seeds=args.batch_seeds, **_wandb_kwargs(args))
     if args.resume:
         res = sw.resume(args.resume, **engine)
     else:
@@ -516,6 +538,7 @@ def _add_rl(sub: Any) -> None:
     rl.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     _seeds_flags(rl)
     _config_flag(rl)
+    _wandb_flags(rl)
     _rl_flags(rl)
     rl.set_defaults(func=_rl, subparser=rl)
 
@@ -591,6 +614,7 @@ def _add_train(sub: Any) -> None:
     tr.add_argument("--overwrite", action="store_true", help="start over in a directory that already holds a run (deletes its logs, checkpoint and agent)")
     _seeds_flags(tr)
     _config_flag(tr)
+    _wandb_flags(tr)
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
@@ -744,6 +768,7 @@ def _add_sweep(sub: Any) -> None:
                     help="run the cells that differ only in their seed (SAC from states) in one process as one "
                     "batched group of seeds (as otil train --seeds; each stays its own cell and run directory); "
                     "a group takes one worker and --threads-per-run threads")
+    _wandb_flags(sw)
     sw.add_argument("--dry-run", action="store_true", help="list the cells and stop")
     sw.add_argument("--no-progress", action="store_true", help="one line per finished cell instead of a bar")
     sw.set_defaults(func=_sweep)
@@ -857,7 +882,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 #: optional modules -> the otil extra (pip install 'otil[EXTRA]') that installs them
 EXTRAS = {"dm_control": "dmc", "mujoco": "dmc", "cv2": "dmc", "matplotlib": "plot", "ale_py": "atari",
-          "ray": "ray", "stable_baselines3": "sb3", "minari": "minari", "h5py": "minari", "mkdocs": "docs"}
+          "ray": "ray", "stable_baselines3": "sb3", "minari": "minari", "h5py": "minari", "mkdocs": "docs",
+          "wandb": "wandb"}
 
 
 def missing_module_message(exc: ModuleNotFoundError) -> str:

@@ -30,11 +30,12 @@ _RUN_ARGS = {
     "train": {"env_id": "env", "demos": "demos", "method": "method", "obs": "obs", "frames": "frames", "seed": "seed",
               "eval_every": "eval_every", "eval_episodes": "eval_episodes", "device": "device",
               "checkpoint_every": "checkpoint_every", "video": "video", "action_repeat": "action_repeat",
-              "backbone": "backbone", "agent_overrides": None, "reward_overrides": None, "env_kwargs": None},
+              "backbone": "backbone", "agent_overrides": None, "reward_overrides": None, "env_kwargs": None,
+              "wandb": None},
     "rl": {"env_id": "env", "obs": "obs", "frames": "frames", "seed": "seed", "hidden_dim": "hidden_dim",
            "seed_frames": "seed_frames", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
            "device": "device", "checkpoint_every": "checkpoint_every", "backbone": "backbone",
-           "agent_overrides": None, "env_kwargs": None},
+           "agent_overrides": None, "env_kwargs": None, "wandb": None},
 }
 
 
@@ -95,6 +96,9 @@ def run_config_flags(cfg: dict[str, Any], command: str, reward_flags: dict[str, 
     if env_kwargs:
         raise ValueError(f"--config: environment options {sorted(env_kwargs)} have no flag; run it from Python "
                          "(otil.train.imitate / otil.train.rl with env_kwargs=...)")
+    if args.get("wandb"):
+        flags["wandb"] = True
+        flags.update({f"wandb_{k}": v for k, v in args["wandb"].items() if k in ("project", "group", "name")})
     agent = dict(args.get("agent_overrides") or {})
     if agent:
         flags["agent"] = _pairs(agent, "agent_overrides")

@@ -74,8 +74,11 @@ def main(argv: list[str]) -> int:
             params = json.load(f)
         resume = os.path.exists(os.path.join(run_dir, CHECKPOINT))
         print(f"otil cell: {'resuming' if resume else 'starting'} {run_dir}", flush=True)
+        wandb = json.loads(os.environ["OTIL_WANDB"]) if os.environ.get("OTIL_WANDB") else None
+        if wandb is not None:  # otil sweep --wandb: one W&B run per cell, named by its id
+            wandb.setdefault("name", os.path.basename(os.path.abspath(run_dir)))
         # the sweep owns its cell directories: a cell with no checkpoint (a failed attempt) starts over
-        summary = imitate(out=run_dir, progress=False, resume=resume, overwrite=not resume, **params)
+        summary = imitate(out=run_dir, progress=False, resume=resume, overwrite=not resume, wandb=wandb, **params)
     except KeyboardInterrupt:  # stopped before the loop's own handler was installed
         return 130
     except BaseException:  # noqa: BLE001 - every failure is the cell's, recorded for the sweep

@@ -3,7 +3,8 @@
 ``local`` is a pool of ``workers`` processes on this machine, ``threads`` torch threads each; ``ray``
 submits each cell as a Ray task with ``cpus`` CPUs and ``gpus`` GPUs. A process runs one cell, or with
 ``--batch-seeds`` the cells that differ only in their seed as one group (:data:`Unit`). Both report to the sweep through
-``on_event(cell_id, "running" | "finished", outcome)`` and ``tick(active run dirs)``.
+``on_event(cell_id, "running" | "finished", outcome)`` and ``tick(active run dirs)``; ``env`` goes into
+every cell process's environment (``OTIL_WANDB``: the sweep's W&B settings).
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ Event = Callable[[str, str, dict[str, Any]], None]
 
 
 def run_local(units: list[Unit], *, workers: int, threads: int, stopper: Stopper, on_event: Event,
-               tick: Callable[[dict[str, str]], None]) -> None:
+               tick: Callable[[dict[str, str]], None], env: dict[str, str] | None = None) -> None:
     """A pool of ``workers`` processes, one per unit (a cell, or a group of seeds: :data:`Unit`)."""
     queue = list(units)
     running: dict[int, tuple[subprocess.Popen, Unit, Any]] = {}
@@ -132,7 +133,7 @@ def run_local(units: list[Unit], *, workers: int, threads: int, stopper: Stopper
         while queue and len(running) < workers and not stopper.count:
             unit = queue.pop(0)
             log = _open_log(unit)
-            proc = _spawn(_cell_command(unit, threads), log, _thread_env(threads))
+            proc = _spawn(_cell_command(unit, threads), log, {**_thread_env(threads), **(env or {})})
             running[proc.pid] = (proc, unit, log)
             for cid, _ in unit:
                 on_event(cid, "running", {})
@@ -149,7 +150,7 @@ def run_local(units: list[Unit], *, workers: int, threads: int, stopper: Stopper
         time.sleep(0.2)
 
 
-def _ray_cell(unit: Unit, threads: int) -> int:
+def _ray_cell(unit: Unit, threads: int, env: dict[str, str] | None = None) -> int:
     """A Ray task: run one unit (a cell, or a group of seeds) in its own process (this node's Python).
 
     The sweep asks it to stop by writing ``run_dir/STOP`` (``ray.cancel`` does
@@ -157,7 +158,7 @@ def _ray_cell(unit: Unit, threads: int) -> int:
     """
     stops = [os.path.join(run_dir, STOP) for _, run_dir in unit]
     with _open_log(unit) as log:
-        proc = _spawn(_cell_command(unit, threads), log, _thread_env(threads))
+        proc = _spawn(_cell_command(unit, threads), log, {**_thread_env(threads), **(env or {})})
         try:
             while proc.poll() is None:
                 if any(os.path.exists(stop) for stop in stops):
@@ -172,7 +173,8 @@ def _ray_cell(unit: Unit, threads: int) -> int:
 
 
 def run_ray(units: list[Unit], *, address: str | None, cpus: float, gpus: float, threads: int,
-             stopper: Stopper, on_event: Event, tick: Callable[[dict[str, str]], None]) -> None:
+             stopper: Stopper, on_event: Event, tick: Callable[[dict[str, str]], None],
+             env: dict[str, str] | None = None) -> None:
     """Each unit (a cell, or a group of seeds) as a Ray task with ``cpus`` CPUs and ``gpus`` GPUs."""
     try:
         import ray
@@ -183,7 +185,7 @@ def run_ray(units: list[Unit], *, address: str | None, cpus: float, gpus: float,
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
                  **({} if address else {"num_cpus": os.cpu_count()}))
     task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=0)(_ray_cell)
-    refs = {task.remote(unit, threads): unit for unit in units}
+    refs = {task.remote(unit, threads, env): unit for unit in units}
     seen: set[str] = set()  # the first cell id of each unit known to have started
     cancelled = 0
 

@@ -69,11 +69,15 @@ def run(
     progress: bool = True,
     only: list[str] | None = None,
     batch_seeds: bool = False,
+    wandb: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
 
     ``batch_seeds``: cells that differ only in their seed (SAC from states) run in one process as one
     batched group of seeds (:mod:`otil.train.seeds`), each still its own cell and run directory.
+    ``wandb``: each cell logs to Weights & Biases too, as a run named by its cell id in the group
+    ``wandb["group"]`` (default: the sweep directory's name); the settings reach the cells through
+    ``OTIL_WANDB``, so they are not part of the cells' parameters or ids.
 
     Returns the counts per state, the cells' ids by state and the sweep's wall time. Holds the
     sweep's lock throughout: a second process running or planning the same sweep is refused.
@@ -83,9 +87,16 @@ def run(
     out = os.path.abspath(out)  # Ray workers do not run in this directory
     if not load_manifest(out)["cells"]:
         raise SweepError(f"{out} has no cells; give --grid or --suite")
+    env = {}
+    if wandb:
+        from otil.train.wandb_log import check_settings
+
+        if batch_seeds:
+            raise SweepError("--wandb logs one W&B run per process: give --batch-seeds or --wandb, not both")
+        env["OTIL_WANDB"] = json.dumps({**check_settings(wandb), "group": wandb.get("group") or os.path.basename(out)})
     with locked(out):
         return _run(out, engine=engine, workers=workers, threads=threads, address=address, cpus_per_run=cpus_per_run,
-                    gpus_per_run=gpus_per_run, progress=progress, only=only, batch_seeds=batch_seeds)
+                    gpus_per_run=gpus_per_run, progress=progress, only=only, batch_seeds=batch_seeds, env=env)
 
 
 def batchable(params: dict[str, Any]) -> bool:
@@ -107,7 +118,7 @@ def seed_units(jobs: list[tuple[str, str]], cells: dict[str, Any]) -> list[list[
 
 def _run(out: str, *, engine: str, workers: int | None, threads: int | None, address: str | None,
          cpus_per_run: float, gpus_per_run: float, progress: bool, only: list[str] | None,
-         batch_seeds: bool) -> dict[str, Any]:
+         batch_seeds: bool, env: dict[str, str]) -> dict[str, Any]:
     manifest = load_manifest(out)  # under the lock: what is on disk now, not what was read before it
     cpu = os.cpu_count() or 1
     workers = max(1, workers or int(cpu // max(cpus_per_run, 1)))
@@ -160,10 +171,11 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
     try:
         with Stopper() as stopper:
             if engine == "local":
-                run_local(units, workers=workers, threads=threads, stopper=stopper, on_event=on_event, tick=bar.tick)
+                run_local(units, workers=workers, threads=threads, stopper=stopper, on_event=on_event, tick=bar.tick,
+                          env=env)
             else:
                 run_ray(units, address=address, cpus=cpus_per_run, gpus=gpus_per_run, threads=threads,
-                         stopper=stopper, on_event=on_event, tick=bar.tick)
+                         stopper=stopper, on_event=on_event, tick=bar.tick, env=env)
             stopped = stopper.count > 0
     finally:
         bar.close()

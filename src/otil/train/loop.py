@@ -42,6 +42,7 @@ from tqdm import tqdm
 from otil.data.replay import ReplayBuffer
 from otil.train import checkpoint as ckpt
 from otil.train.video import VIDEO_SIZE, write_video
+from otil.train.wandb_log import log_video
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 TIME_KEYS = ("act", "env", "update", "rewarder", "eval")
@@ -297,6 +298,8 @@ def train(
         t = clock()
         video = os.path.join(out, "videos", f"eval_{step * repeat:08d}.mp4") if config.video else None
         ret = evaluate(eval_env, agent, config.eval_episodes, step, video=video)
+        if video is not None:
+            log_video(video, step * repeat)  # to W&B, when a run is active (otil.train.wandb_log)
         times["eval"] += clock() - t
         return ret
 

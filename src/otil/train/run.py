@@ -21,6 +21,7 @@ from otil.train import checkpoint as ckpt
 from otil.train import table2
 from otil.train.loop import LoopConfig, train
 from otil.train.provenance import provenance
+from otil.train.wandb_log import check_settings, wandb_run
 from otil.train.rundir import RunDirError, claim, prepare_new
 from otil.train.scores import normalized_score
 
@@ -122,15 +123,18 @@ class Job:
     finish: Callable[[dict[str, Any]], dict[str, Any]]
     """after training: the summary's extras and agent.pt; returns the summary"""
     reward_fn: Any = None
+    wandb: dict[str, Any] | None = None
+    """W&B settings (:mod:`otil.train.wandb_log`); None: off"""
 
 
 def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
     """Train one run in its directory, held by this process for the whole run."""
     with claim(job.out):
         job.start(resume, overwrite)
-        summary = train(env=job.env, eval_env=job.eval_env, agent=job.agent, replay=job.replay, config=job.loop,
-                        out=job.out, reward_fn=job.reward_fn, progress=progress, resume=resume,
-                        on_resume=lambda: record_budget(job.out, job.loop.frames))
+        with wandb_run(job.out, job.wandb):
+            summary = train(env=job.env, eval_env=job.eval_env, agent=job.agent, replay=job.replay, config=job.loop,
+                            out=job.out, reward_fn=job.reward_fn, progress=progress, resume=resume,
+                            on_resume=lambda: record_budget(job.out, job.loop.frames))
         return job.finish(summary)
 
 
@@ -151,6 +155,9 @@ def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrit
     if jobs[0].backbone != "sac":
         raise ValueError(f"--seeds trains SAC from states as one batched computation; {jobs[0].backbone} runs one "
                          "seed per process: give --seed, or run the seeds side by side with otil sweep --workers")
+    if any(j.wandb for j in jobs):
+        raise ValueError("--wandb logs one run per process; with --seeds run the seeds as a sweep "
+                         "(otil sweep --wandb: one W&B run per cell) or log the TensorBoard files (wandb sync --sync-tensorboard)")
     if matmul_dtype not in MATMUL_DTYPES:
         raise ValueError(f"--matmul-dtype must be one of {', '.join(MATMUL_DTYPES)}, got {matmul_dtype!r}")
     with contextlib.ExitStack() as stack:
@@ -208,6 +215,7 @@ def rl(
     overwrite: bool = False,
     seeds: list[int] | None = None,
     matmul_dtype: str = "float32",
+    wandb: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
@@ -217,11 +225,12 @@ def rl(
     (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those seeds (SAC
     from states) in this process as one batched computation, each a run of its own under
     ``out/seed_<s>`` (:mod:`otil.train.seeds`; ``matmul_dtype="bfloat16"`` for the hidden layers'
-    products); ``seed`` is then unused.
+    products); ``seed`` is then unused. ``wandb``: log to Weights & Biases too, with these settings
+    (:mod:`otil.train.wandb_log`: project, group, name, ...; ``{}`` is off).
     """
     kw = dict(env_id=env_id, obs=obs, frames=frames, hidden_dim=hidden_dim, seed_frames=seed_frames,
               eval_every=eval_every, eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every,
-              env_kwargs=env_kwargs, agent_overrides=agent_overrides, backbone=backbone)
+              env_kwargs=env_kwargs, agent_overrides=agent_overrides, backbone=backbone, wandb=wandb)
     if seeds is not None:
         from otil.train.seeds import seed_dir
 
@@ -232,8 +241,10 @@ def rl(
 
 def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None,
            seed_frames: int | None, eval_every: int, eval_episodes: int, device: str, checkpoint_every: int,
-           env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None, backbone: str | None) -> Job:
+           env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None, backbone: str | None,
+           wandb: dict[str, Any] | None = None) -> Job:
     """The :class:`Job` of one ``otil rl`` run (see :func:`rl`)."""
+    wandb = check_settings(wandb)
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
@@ -245,7 +256,7 @@ def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hi
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
-            "agent_overrides": dict(agent_overrides or {}), "backbone": backbone}
+            "agent_overrides": dict(agent_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {})}
 
     def start(resume: bool, overwrite: bool) -> None:
         if not resume:
@@ -262,7 +273,7 @@ def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hi
         return summary
 
     return Job(out=out, env=env, eval_env=eval_env, agent=agent, replay=replay, loop=loop, backbone=name,
-               start=start, finish=finish)
+               start=start, finish=finish, wandb=wandb)
 
 
 def save_agent(agent: Any, out: str, summary: dict[str, Any]) -> None:
