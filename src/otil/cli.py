@@ -428,7 +428,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
     engine = dict(engine=args.engine, workers=args.workers, threads=args.threads_per_run, address=args.address,
                   cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress,
-                  batch_seeds=args.batch_seeds, **_wandb_kwargs(args))
+                  batch_seeds=args.batch_seeds, **_wandb_kwargs(args),
+                  slurm={"cluster": args.submitit_cluster, "partition": args.slurm_partition, "time_min": args.slurm_time,
+                         "signal_delay_s": args.slurm_signal_delay})
     if args.resume:
         res = sw.resume(args.resume, **engine)
     else:
@@ -757,13 +759,25 @@ def _add_sweep(sub: Any) -> None:
     sw.add_argument("--action-repeat", type=int, help="frames per agent step for every cell")
     sw.add_argument("--agent", action="append", metavar="KEY=VALUE", help="a backbone setting for every cell")
     sw.add_argument("--device", help="torch device of every run (cpu, cuda)")
-    sw.add_argument("--engine", choices=["local", "ray"], default="local",
-                    help="local: a process pool on this machine (default); ray: a Ray cluster")
+    sw.add_argument("--engine", choices=["local", "ray", "submitit"], default="local",
+                    help="local: a process pool on this machine (default); ray: a Ray cluster; submitit: one SLURM "
+                    "job per cell, requeued from its checkpoint when pre-empted or out of time")
     sw.add_argument("--workers", type=int, help="local: runs at a time (default: CPU cores / --cpus-per-run)")
     sw.add_argument("--threads-per-run", type=int, help="torch threads per run (default: cores / workers)")
     sw.add_argument("--address", help="ray: address of a running cluster (default: start a local one)")
     sw.add_argument("--cpus-per-run", type=float, default=1, help="CPUs per run (default 1)")
-    sw.add_argument("--gpus-per-run", type=float, default=0, help="ray: GPUs per run; fractions share a GPU")
+    sw.add_argument("--gpus-per-run", type=float, default=0, help="ray: GPUs per run, fractions share a GPU; "
+                    "submitit: GPUs per job")
+    sw.add_argument("--slurm-partition", default=None, help="submitit: the SLURM partition of the jobs")
+    sw.add_argument("--slurm-time", type=int, default=24 * 60, metavar="MIN",
+                    help="submitit: each job's time limit in minutes (default 1440); a job that reaches it "
+                    "checkpoints and is requeued")
+    sw.add_argument("--slurm-signal-delay", type=int, default=None, metavar="S",
+                    help="submitit: signal a job this many seconds before its time limit to checkpoint and requeue "
+                    "(default: submitit's, 90)")
+    sw.add_argument("--submitit-cluster", choices=["auto", "slurm", "local"], default="auto",
+                    help="submitit: slurm, or local (submitit's local executor, this machine); auto: slurm where "
+                    "sbatch exists")
     sw.add_argument("--batch-seeds", action="store_true",
                     help="run the cells that differ only in their seed (SAC from states) in one process as one "
                     "batched group of seeds (as otil train --seeds; each stays its own cell and run directory); "
@@ -883,7 +897,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 #: optional modules -> the otil extra (pip install 'otil[EXTRA]') that installs them
 EXTRAS = {"dm_control": "dmc", "mujoco": "dmc", "cv2": "dmc", "matplotlib": "plot", "ale_py": "atari",
           "ray": "ray", "stable_baselines3": "sb3", "minari": "minari", "h5py": "minari", "mkdocs": "docs",
-          "wandb": "wandb"}
+          "wandb": "wandb", "submitit": "slurm"}
 
 
 def missing_module_message(exc: ModuleNotFoundError) -> str:

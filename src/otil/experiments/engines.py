@@ -21,7 +21,7 @@ from typing import Any
 from otil.experiments.grid import SweepError
 from otil.experiments.manifest import STOP, cell_status
 
-ENGINES = ("local", "ray")
+ENGINES = ("local", "ray", "submitit")
 
 
 #: what one process runs: (cell id, run dir) of one cell, or of cells differing only in seed (--batch-seeds)

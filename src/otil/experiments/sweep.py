@@ -29,7 +29,8 @@ a manifest in memory and the last to save dropping the other's cells. The lock
 is an ``flock``, so it dies with its process: a killed sweep leaves none.
 
 Engines: ``local`` (default) is a pool of ``workers`` processes on this
-machine, ``threads`` torch threads each; ``ray`` submits each cell as a Ray
+machine, ``threads`` torch threads each; ``submitit`` submits each cell as a SLURM job
+(:mod:`otil.experiments.slurm`: requeued from its checkpoint on pre-emption); ``ray`` submits each cell as a Ray
 task with ``cpus_per_run`` CPUs and ``gpus_per_run`` GPUs (fractions let runs
 share a GPU) to the cluster at ``address`` (None starts a local instance). On
 a multi-machine cluster the sweep directory and the demos must be on a
@@ -70,6 +71,7 @@ def run(
     only: list[str] | None = None,
     batch_seeds: bool = False,
     wandb: dict[str, Any] | None = None,
+    slurm: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
 
@@ -77,7 +79,9 @@ def run(
     batched group of seeds (:mod:`otil.train.seeds`), each still its own cell and run directory.
     ``wandb``: each cell logs to Weights & Biases too, as a run named by its cell id in the group
     ``wandb["group"]`` (default: the sweep directory's name); the settings reach the cells through
-    ``OTIL_WANDB``, so they are not part of the cells' parameters or ids.
+    ``OTIL_WANDB``, so they are not part of the cells' parameters or ids. ``slurm``: the
+    ``submitit`` engine's job settings, ``cluster`` (auto, slurm, local), ``partition``,
+    ``time_min`` and ``signal_delay_s`` (:mod:`otil.experiments.slurm`).
 
     Returns the counts per state, the cells' ids by state and the sweep's wall time. Holds the
     sweep's lock throughout: a second process running or planning the same sweep is refused.
@@ -96,7 +100,8 @@ def run(
         env["OTIL_WANDB"] = json.dumps({**check_settings(wandb), "group": wandb.get("group") or os.path.basename(out)})
     with locked(out):
         return _run(out, engine=engine, workers=workers, threads=threads, address=address, cpus_per_run=cpus_per_run,
-                    gpus_per_run=gpus_per_run, progress=progress, only=only, batch_seeds=batch_seeds, env=env)
+                    gpus_per_run=gpus_per_run, progress=progress, only=only, batch_seeds=batch_seeds, env=env,
+                    slurm=dict(slurm or {}))
 
 
 def batchable(params: dict[str, Any]) -> bool:
@@ -118,11 +123,11 @@ def seed_units(jobs: list[tuple[str, str]], cells: dict[str, Any]) -> list[list[
 
 def _run(out: str, *, engine: str, workers: int | None, threads: int | None, address: str | None,
          cpus_per_run: float, gpus_per_run: float, progress: bool, only: list[str] | None,
-         batch_seeds: bool, env: dict[str, str]) -> dict[str, Any]:
+         batch_seeds: bool, env: dict[str, str], slurm: dict[str, Any]) -> dict[str, Any]:
     manifest = load_manifest(out)  # under the lock: what is on disk now, not what was read before it
     cpu = os.cpu_count() or 1
     workers = max(1, workers or int(cpu // max(cpus_per_run, 1)))
-    threads = max(1, threads or (int(cpus_per_run) if engine == "ray" else cpu // workers))
+    threads = max(1, threads or (int(cpus_per_run) if engine != "local" else cpu // workers))
     jobs, skipped = [], 0
     for cid, cell in manifest["cells"].items():
         if only is not None and cid not in only:
@@ -164,7 +169,7 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
     units = seed_units(jobs, manifest["cells"]) if batch_seeds else [[job] for job in jobs]
     if not progress:
         how = (f"local, {workers} at a time" if engine == "local"
-               else f"ray, {cpus_per_run:g} CPU and {gpus_per_run:g} GPU per run")
+               else f"{engine}, {cpus_per_run:g} CPU and {gpus_per_run:g} GPU per run")
         grouped = f" in {len(units)} process(es), seeds batched" if batch_seeds else ""
         print(f"sweep {out}: {len(jobs)} cell(s) to run{grouped}, {skipped} finished already ({how}, "
               f"{threads} thread(s) each)", flush=True)
@@ -173,9 +178,19 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
             if engine == "local":
                 run_local(units, workers=workers, threads=threads, stopper=stopper, on_event=on_event, tick=bar.tick,
                           env=env)
-            else:
+            elif engine == "ray":
                 run_ray(units, address=address, cpus=cpus_per_run, gpus=gpus_per_run, threads=threads,
                          stopper=stopper, on_event=on_event, tick=bar.tick, env=env)
+            else:
+                try:
+                    from otil.experiments.slurm import run_submitit
+                except ModuleNotFoundError as exc:
+                    raise SweepError("--engine submitit needs submitit: pip install 'otil[slurm]' "
+                                     "(or pip install submitit)") from exc
+                run_submitit(units, folder=os.path.join(out, "submitit"), cluster=slurm.get("cluster", "auto"),
+                             partition=slurm.get("partition"), time_min=int(slurm.get("time_min", 24 * 60)),
+                             cpus=cpus_per_run, gpus=gpus_per_run, threads=threads, stopper=stopper,
+                             on_event=on_event, tick=bar.tick, env=env, signal_delay_s=slurm.get("signal_delay_s"))
             stopped = stopper.count > 0
     finally:
         bar.close()
