@@ -1,6 +1,5 @@
 site_name: otil
 site_description: Imitation learning from observations with optimal transport
-repo_url: https://github.com/otil/otil
 docs_dir: docs
 site_dir: site
 strict: true
@@ -9,17 +8,22 @@ theme:
   features: [navigation.sections, content.code.copy]
 nav:
   - Home: index.md
+  - Install: install.md
+  - Results: results.md
   - Concepts: concepts.md
   - Command line: cli.md
   - Reproducing the paper: reproduce.md
   - Rewarders in other libraries: integrations.md
   - Demonstrations: demonstrations.md
-  - Benchmarks: benchmarks.md
+  - Troubleshooting: troubleshooting.md
+  - Benchmarks (development record): benchmarks.md
   - API:
       - otil.rewards: api/rewards.md
       - otil.ot: api/ot.md
       - otil.data: api/data.md
       - otil.train: api/train.md
+      - otil.envs: api/envs.md
+      - otil.agents: api/agents.md
       - otil.experiments: api/experiments.md
       - otil.integrations: api/integrations.md
 hooks:
