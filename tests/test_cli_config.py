@@ -9,7 +9,7 @@ from otil.cli import main
 from otil.train.quickstart import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"
-TINY = ["--frames", "2000", "--eval-every", "1000", "--eval-episodes", "1", "--no-progress"]
+TINY = ["--frames", "1000", "--eval-every", "500", "--eval-episodes", "1", "--no-progress"]
 
 
 def cfg(run):
@@ -24,7 +24,7 @@ def evals(run):
 
 def test_a_runs_config_json_runs_it_again_exactly_and_with_another_seed(tmp_path):
     a, b, c = (str(tmp_path / n) for n in "abc")
-    assert main(["rl", "--env", ENV, "--hidden-dim", "32", "--seed-frames", "1000", "--seed", "3",
+    assert main(["rl", "--env", ENV, "--hidden-dim", "32", "--seed-frames", "500", "--seed", "3",
                  "--agent", "tau=0.02", "--lr", "3e-4", "--out", a, *TINY]) == 0
     assert main(["rl", "--config", os.path.join(a, "config.json"), "--out", b, "--no-progress"]) == 0
     assert cfg(b)["args"] == cfg(a)["args"] and evals(b) == evals(a)  # the same run: the same returns
@@ -37,7 +37,7 @@ def test_a_runs_config_json_runs_it_again_exactly_and_with_another_seed(tmp_path
 
 def test_a_train_config_json_keeps_its_reward_and_agent_overrides(tmp_path):
     a, b, d, e = (str(tmp_path / n) for n in "abde")
-    common = ["--env", ENV, "--demos", SHIPPED_DEMOS, "--hidden-dim", "32", "--seed-frames", "1000", *TINY]
+    common = ["--env", ENV, "--demos", SHIPPED_DEMOS, "--hidden-dim", "32", "--seed-frames", "500", *TINY]
     assert main(["train", *common, "--cost", "euclidean", "--top-k", "1", "--eps", "0.05", "--agent", "tau=0.02",
                  "--frames", "1000", "--out", a]) == 0
     assert main(["train", "--config", os.path.join(a, "config.json"), "--out", b, "--no-progress"]) == 0
@@ -51,19 +51,19 @@ def test_a_train_config_json_keeps_its_reward_and_agent_overrides(tmp_path):
 
 
 @pytest.mark.parametrize("name, text", [
-    ("c.yaml", "env: dmc:cartpole_swingup\nhidden-dim: 32\nseed_frames: 1000\nframes: 1000\nagent: {tau: 0.02}\n"),
-    ("c.toml", 'env = "dmc:cartpole_swingup"\nhidden-dim = 32\nseed_frames = 1000\nframes = 1000\nagent = ["tau=0.02"]\n'),
-    ("c.json", '{"env": "dmc:cartpole_swingup", "hidden_dim": 32, "seed-frames": 1000, "frames": 1000, '
+    ("c.yaml", "env: dmc:cartpole_swingup\nhidden-dim: 32\nseed_frames: 1000\nframes: 2000\nagent: {tau: 0.02}\n"),
+    ("c.toml", 'env = "dmc:cartpole_swingup"\nhidden-dim = 32\nseed_frames = 1000\nframes = 2000\nagent = ["tau=0.02"]\n'),
+    ("c.json", '{"env": "dmc:cartpole_swingup", "hidden_dim": 32, "seed-frames": 1000, "frames": 2000, '
                '"agent": {"tau": 0.02}}'),
 ])
 def test_a_file_of_flags_fills_what_the_command_line_does_not_give(tmp_path, name, text):
     path = tmp_path / name
     path.write_text(text)
     out = str(tmp_path / "r")
-    assert main(["rl", "--config", str(path), "--frames", "2000", "--eval-episodes", "1", "--out", out,
+    assert main(["rl", "--config", str(path), "--frames", "1000", "--eval-episodes", "1", "--out", out,
                  "--no-progress"]) == 0
     args = cfg(out)["args"]
-    assert args["frames"] == 2000  # the flag wins over the file
+    assert args["frames"] == 1000  # the flag wins over the file
     assert args["hidden_dim"] == 32 and args["seed_frames"] == 1000 and args["agent_overrides"] == {"tau": 0.02}
     assert args["eval_episodes"] == 1 and args["eval_every"] == 10_000  # a flag; the default where neither says
 

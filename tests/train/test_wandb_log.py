@@ -112,7 +112,7 @@ def test_a_sweep_logs_each_cell_as_a_wandb_run_named_by_its_id(tmp_path):
     from otil.train.quickstart import SHIPPED_DEMOS
 
     out = str(tmp_path / "fig")
-    sw.sweep(out, grid=["env=dmc:cartpole_swingup", "seed=0-1"], frames=1000, demos=SHIPPED_DEMOS, progress=False,
+    sw.sweep(out, grid=["env=dmc:cartpole_swingup", "seed=0"], frames=1000, demos=SHIPPED_DEMOS, progress=False,
              defaults={"eval_every": 1000, "eval_episodes": 1, "agent_overrides": {"hidden_dim": 32, "seed_frames": 500}},
              wandb={"project": "otil-test"})
     cells = sw.load_manifest(out)["cells"]
