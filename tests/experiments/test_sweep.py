@@ -406,3 +406,16 @@ def test_submitit_engine_runs_each_cell_as_a_job_requeued_from_its_checkpoint_at
         frames = [int(r.split(",")[0]) for r in open(os.path.join(d, "train.csv")).read().split()[1:]]
         assert frames == [1000, 2000, 3000]  # no gap, no duplicate
     assert any(f.endswith("_submitted.pkl") for f in os.listdir(os.path.join(out, "submitit")))  # the job files
+
+
+def test_a_sweeps_report_prints_the_command_that_plans_the_same_cells(cost_sweep, tmp_path, capsys):
+    import shlex
+
+    out, _ = cost_sweep
+    md = report_sweep(out, str(tmp_path / "rep"))["markdown"]
+    line = next(ln.strip() for ln in md.splitlines() if ln.strip().startswith("otil sweep --out"))
+    assert "--agent hidden_dim=32" in line and "--eval-every 1000" in line and "--suite cost" in line
+    capsys.readouterr()
+    assert main([*shlex.split(line)[1:], "--dry-run"]) == 0  # the printed command, run: the same cells
+    planned = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("dmc_")]
+    assert sorted(planned) == sorted(sw.load_manifest(out)["cells"])

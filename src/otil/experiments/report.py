@@ -451,7 +451,8 @@ def sweep_runs(sweep_dir: str, *, partial: bool = False) -> dict[str, dict[str, 
             if run is not None and (done or partial):
                 runs.append(run)
         out[name] = {"figure": g.get("figure"), "description": g.get("description", ""), "runs": runs,
-                     "unfinished": len(progress), "progress": progress, "cells": len(g["members"])}
+                     "unfinished": len(progress), "progress": progress, "cells": len(g["members"]),
+                     "command": g.get("command")}
     return out
 
 
@@ -481,6 +482,8 @@ def report_sweep(sweep_dir: str, out: str | None = None, *, partial: bool = Fals
     for name, g in groups.items():
         head = f"## {name}" + (f" ({g['figure']})" if g["figure"] else "")
         doc.append(f"{head}\n\n{g['description']}\n")
+        if g.get("command"):
+            doc.append(f"Reproduce (plans the same cells; finished ones are skipped):\n\n    {g['command']}\n")
         if g["unfinished"]:
             how = ("drawn as they are: their last evaluation stands in for a final return" if partial
                    else "left out (--partial draws them as they are)")

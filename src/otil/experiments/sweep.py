@@ -203,6 +203,45 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
             "stopped": stopped, "out": out}
 
 
+#: sweep defaults -> the otil sweep flag that sets them (agent_overrides: --agent KEY=VALUE; others: --grid KEY=V)
+_DEFAULT_FLAGS = {"eval_every": "--eval-every", "eval_episodes": "--eval-episodes",
+                  "checkpoint_every": "--checkpoint-every", "action_repeat": "--action-repeat", "device": "--device"}
+
+
+def sweep_command(out: str, *, grid: dict[str, list[Any]], suites: list[str] | None, tasks: list[str] | None,
+                  frames: int | None, seeds: int | list[int] | None, demos: str | dict[str, str] | None,
+                  defaults: dict[str, Any] | None) -> str:
+    """The ``otil sweep`` command line that plans the same cells (what a report prints to reproduce them)."""
+    import shlex
+
+    parts = ["otil", "sweep", "--out", out]
+    for name in suites or []:
+        parts += ["--suite", name]
+    grid = dict(grid)
+    for k, v in (defaults or {}).items():
+        if v is None or k in _DEFAULT_FLAGS or k == "agent_overrides":
+            continue
+        grid.setdefault(k, [v])
+    if grid:
+        parts += ["--grid", *(f"{k}={','.join(map(str, v))}" for k, v in grid.items())]
+    if tasks:
+        parts += ["--tasks", ",".join(tasks)]
+    if frames:
+        parts += ["--frames", str(frames)]
+    if seeds is not None:
+        parts += ["--seeds", str(seeds) if isinstance(seeds, int) else ",".join(map(str, seeds))]
+    if isinstance(demos, dict):
+        parts += ["--demos", *(f"{k}={v}" for k, v in demos.items())]
+    elif demos:
+        parts += ["--demos", demos]
+    for k, flag in _DEFAULT_FLAGS.items():
+        if (defaults or {}).get(k) is not None:
+            parts += [flag, str(defaults[k])]
+    for k, v in ((defaults or {}).get("agent_overrides") or {}).items():
+        parts += ["--agent", f"{k}={v}"]
+    return shlex.join(parts)
+
+
 def sweep(
     out: str,
     *,
@@ -247,6 +286,10 @@ def sweep(
         groups["grid"] = {"figure": None, "description": "otil sweep --grid " + " ".join(
             f"{k}={','.join(map(str, v))}" for k, v in g.items())}
         cells = [(p, label, "grid") for p, label in expand(g, base)]
+    command = sweep_command(out, grid=g, suites=suites, tasks=tasks, frames=frames, seeds=seeds, demos=demos,
+                            defaults=defaults)
+    for group in groups.values():
+        group["command"] = command
     manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos, save=False)  # checks every cell
     if dry_run:
         return {"planned": ids, "manifest": manifest}

@@ -9,7 +9,11 @@ normalised to unit mass per batch element.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -145,3 +149,34 @@ def lengths_from_weights(w: Tensor, name: str) -> Tensor:
             "(a sequence cannot skip steps)"
         )
     return lengths
+
+
+def _to_numpy(out: Any) -> Any:
+    """Tensors in a solver's result (a plan, a tuple, a :class:`SolverInfo`) as numpy arrays."""
+    if isinstance(out, Tensor):
+        return out.detach().cpu().numpy()
+    if isinstance(out, tuple):
+        return tuple(_to_numpy(o) for o in out)
+    if isinstance(out, SolverInfo):
+        return dataclasses.replace(out, marginal_error=_to_numpy(out.marginal_error), value=_to_numpy(out.value))
+    return out
+
+
+def numpy_io(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Let a solver take numpy arrays and then return numpy, as POT's do (tensors in: tensors out).
+
+    Arrays become tensors of their own dtype (float64 stays float64) on the CPU; the plan and the
+    :class:`SolverInfo` tensors come back as arrays.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if not any(isinstance(x, np.ndarray) for x in (*args, *kwargs.values())):
+            return fn(*args, **kwargs)
+
+        def conv(x: Any) -> Any:
+            return torch.from_numpy(np.ascontiguousarray(x)) if isinstance(x, np.ndarray) else x
+
+        return _to_numpy(fn(*(conv(a) for a in args), **{k: conv(v) for k, v in kwargs.items()}))
+
+    return wrapper
