@@ -99,3 +99,67 @@ def test_the_sb3_example_runs_end_to_end(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     assert "SB3 SAC + otil rewarder: final true return" in res.stdout and "2 episodes relabelled" in res.stdout  # 2000 frames at repeat 8: 2 episodes
     assert len((tmp_path / "eval.csv").read_text().splitlines()) == 3  # header + 2 evaluations
+
+
+class _Walk(gym.Env):
+    """A 1-D walk whose episodes end (terminated) after exactly 7 steps: no time-limit bootstrap."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t, self.x = 0, 0.0
+        return np.array([self.x, self.t], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        self.x += 1.0 if action else -1.0
+        return np.array([self.x, self.t], np.float32), 1.0, self.t == 7, False, {}
+
+
+def test_sb3_rollout_callback_relabels_whole_and_cut_episodes_and_recomputes_advantages():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from otil.integrations.sb3 import OTRolloutCallback
+
+    class Check(OTRolloutCallback):  # what SB3 trains on: the buffer after the callback's rollout end
+        seen: list = []
+
+        def _on_rollout_end(self):
+            super()._on_rollout_end()
+            b = self.model.rollout_buffer
+            self.seen.append((b.rewards.copy(), b.observations.copy(), b.values.copy(), b.episode_starts.copy(),
+                              b.returns.copy(), b.advantages.copy(), self.locals["values"].cpu().numpy().ravel(),
+                              self.locals["dones"].copy()))
+
+    # the reward of an episode's step is its time index (from the observation), so a cut episode's
+    # prefix and the whole episode give its steps the same rewards; 10 steps per rollout cut episodes of 7
+    rewarder = lambda obs: obs[:, 1].astype(np.float32)  # noqa: E731
+    env = make_vec_env(_Walk, n_envs=2, seed=0)
+    model = PPO("MlpPolicy", env, n_steps=10, batch_size=20, n_epochs=1, gamma=0.9, gae_lambda=0.8, seed=0)
+    cb = Check(rewarder=rewarder)
+    model.learn(60, callback=cb)
+    assert len(cb.seen) == 3 and cb.episodes == 8  # 3 rollouts of 10 steps in 2 envs: 4 whole 7-step episodes each
+    for rewards, obs, values, starts, returns, adv, last_values, dones in cb.seen:
+        t_next = obs[:, :, 1] + 1  # the step's next observation's time index = its reward
+        np.testing.assert_allclose(rewards, t_next)  # every row: whole episodes and cut ones, no true reward (1.0)
+        gae = np.zeros(2)
+        for step in reversed(range(10)):  # GAE of the relabelled rewards, as SB3 computes it
+            nonterm = 1.0 - (dones.astype(float) if step == 9 else starts[step + 1])
+            nxt = last_values if step == 9 else values[step + 1]
+            delta = rewards[step] + 0.9 * nxt * nonterm - values[step]
+            gae = delta + 0.9 * 0.8 * nonterm * gae
+            np.testing.assert_allclose(adv[step], gae, rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(returns, adv + values, rtol=1e-5, atol=1e-5)
+
+
+def test_sb3_rollout_callback_refuses_off_policy_models():
+    from stable_baselines3 import DQN
+
+    from otil.integrations.sb3 import OTRolloutCallback
+
+    model = DQN("MlpPolicy", _Walk(), learning_starts=0)
+    with pytest.raises(TypeError, match="on-policy SB3 model.*off-policy: OTRelabelCallback"):
+        model.learn(10, callback=OTRolloutCallback(rewarder=lambda o: np.zeros(len(o), np.float32)))

@@ -1,4 +1,5 @@
-"""Stable-Baselines3: relabel each finished episode in an off-policy replay buffer with OT rewards.
+"""Stable-Baselines3: OT rewards in an off-policy replay buffer (:class:`OTRelabelCallback`) or an
+on-policy rollout buffer (:class:`OTRolloutCallback`, PPO and A2C).
 
     from stable_baselines3 import SAC
     from otil.integrations.sb3 import OTRelabelCallback
@@ -33,7 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import numpy as np
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import ReplayBuffer, RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
 
@@ -100,3 +101,99 @@ class OTRelabelCallback(BaseCallback):
             self.logger.record("otil/imitation_return", float(np.mean([f[0] for f in finished])))
             self.logger.record("otil/true_return", float(np.mean([f[1] for f in finished])))
         return True
+
+
+class OTRolloutCallback(BaseCallback):
+    """OT rewards for an SB3 on-policy run (PPO, A2C): the rollout buffer relabelled before each update.
+
+    SB3 fills the rollout buffer step by step, computes returns and advantages, then calls
+    ``on_rollout_end`` before it trains on the rollout. This callback:
+
+    - at every step sets the reward about to be stored to 0 (the agent never sees the true reward),
+      and records the step's next observation (SB3's ``terminal_observation`` at an episode's end)
+      and its row in the buffer;
+    - at the rollout's end scores every episode that ended in the rollout with the rewarder, on its
+      whole observation sequence, also the part collected in earlier rollouts, and adds the rewards
+      of the steps in this rollout to their rows (so SB3's value bootstrap of a time-limit
+      truncation, already in the stored reward, stays); then it recomputes returns and advantages
+      (GAE) from the relabelled rewards.
+
+    **Episodes cut by the rollout boundary.** The steps of an episode still running when the rollout
+    ends are scored on the observations so far (the OT reward of the prefix); its earlier steps were
+    trained on with those rewards and are not revisited. For rewards on whole episodes only, make
+    ``n_steps`` a multiple of the episode length (DMC: 1000 / action repeat; the time limit of a
+    gym task) so that no episode is cut.
+
+    Args:
+        rewarder: a callable ``(T, d) next observations -> (T,) rewards``
+            (:func:`otil.rewards.make_rewarder`'s result).
+        verbose: SB3's verbosity.
+
+    Supported: PPO and A2C with a plain ``RolloutBuffer`` on array observations and any number of
+    environments. Not supported (a clear error): dict observation spaces and VecNormalize (it
+    normalises rewards of its own). ``otil/imitation_return`` and ``otil/true_return`` (the mean over
+    the episodes that ended in the rollout) go to SB3's logger.
+    """
+
+    def __init__(self, *, rewarder: Callable[[np.ndarray], np.ndarray], verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.rewarder = rewarder
+        self.episodes = 0
+        self.last_rewards: np.ndarray | None = None
+
+    def _on_training_start(self) -> None:
+        buf = getattr(self.model, "rollout_buffer", None)
+        if type(buf) is not RolloutBuffer:
+            raise TypeError("OTRolloutCallback needs an on-policy SB3 model (PPO, A2C) with a plain RolloutBuffer "
+                            f"on array observations; got {type(buf).__name__} (off-policy: OTRelabelCallback)")
+        if getattr(self.model, "_vec_normalize_env", None) is not None:
+            raise ValueError("OTRolloutCallback does not support VecNormalize (it normalises rewards of its own); "
+                             "normalise inside the rewarder instead (otil's preprocessors do)")
+        n = self.training_env.num_envs
+        self._obs: list[list[np.ndarray]] = [[] for _ in range(n)]  # the running episode's next observations
+        self._rows: list[list[int]] = [[] for _ in range(n)]  # its steps' rows in the current rollout
+        self._ended: list[tuple[int, np.ndarray, list[int], float]] = []  # (env, observations, rows, true return)
+        self._true = [0.0] * n
+
+    def _on_rollout_start(self) -> None:
+        self._rows = [[] for _ in self._rows]  # the previous rollout's rows are gone; its observations stay
+        self._ended = []
+
+    def _on_step(self) -> bool:
+        buf: RolloutBuffer = self.model.rollout_buffer
+        rewards: np.ndarray = self.locals["rewards"]  # stored after this call: edits in place land in the buffer
+        dones, infos, new_obs = self.locals["dones"], self.locals["infos"], self.locals["new_obs"]
+        for i in range(len(rewards)):
+            self._true[i] += float(rewards[i])
+            rewards[i] = 0.0
+            done = bool(dones[i])
+            self._obs[i].append(np.asarray(infos[i].get("terminal_observation", new_obs[i]) if done else new_obs[i]))
+            self._rows[i].append(buf.pos)
+            if done:
+                self._ended.append((i, np.stack(self._obs[i]), self._rows[i], self._true[i]))
+                self._obs[i], self._rows[i], self._true[i] = [], [], 0.0
+        return True
+
+    def _score(self, obs: np.ndarray) -> np.ndarray:
+        r = np.asarray(self.rewarder(obs), np.float32)
+        if r.shape != (len(obs),):
+            raise ValueError(f"the rewarder returned shape {r.shape} for {len(obs)} observations")
+        return r
+
+    def _on_rollout_end(self) -> None:
+        buf: RolloutBuffer = self.model.rollout_buffer
+        finished = []
+        for i, obs, rows, true in self._ended:
+            r = self._score(obs)
+            buf.rewards[rows, i] += r[len(r) - len(rows):]  # the steps of this rollout (the rest were earlier)
+            finished.append((float(r.sum()), true))
+            self.last_rewards = r
+        for i, rows in enumerate(self._rows):  # episodes the boundary cut: their prefix so far
+            if rows:
+                r = self._score(np.stack(self._obs[i]))
+                buf.rewards[rows, i] += r[len(r) - len(rows):]
+        buf.compute_returns_and_advantage(last_values=self.locals["values"], dones=self.locals["dones"])
+        if finished:
+            self.episodes += len(finished)
+            self.logger.record("otil/imitation_return", float(np.mean([f[0] for f in finished])))
+            self.logger.record("otil/true_return", float(np.mean([f[1] for f in finished])))
