@@ -24,3 +24,17 @@ def test_the_numpy_example_of_the_docs_runs():
     scope: dict = {}
     exec(compile(code, "docs/integrations.md", "exec"), scope)
     assert scope["rewards"].shape == (100,) and len(scope["rewarder"].last_info["chosen"]) == 3
+
+
+def test_the_sb3_demos_recipe_of_the_docs_runs(tmp_path, monkeypatch):
+    from stable_baselines3 import PPO
+
+    from otil.data import load_demos
+
+    PPO("MlpPolicy", "Pendulum-v1", seed=0).save(tmp_path / "expert.zip")  # an untrained model stands in
+    text = open(os.path.join(ROOT, "docs", "integrations.md")).read()
+    code = text.split("### Demos from an SB3 expert", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "docs/integrations.md", "exec"), {})
+    demos = load_demos(str(tmp_path / "pendulum.npz"), env_id="gym:Pendulum-v1")
+    assert len(demos) == 10 and demos.observations[0].shape == (201, 3)

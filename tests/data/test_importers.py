@@ -85,7 +85,8 @@ def test_minari_round_trip_is_lossless_for_states_and_pixels(tmp_path, monkeypat
         a, b = load_demos(SHIPPED_DEMOS, obs=obs), load_demos(out, obs=obs, env_id=ENV)
         assert all(np.array_equal(x, y) for x, y in zip(a.observations, b.observations))
         np.testing.assert_allclose(a.returns, b.returns, rtol=1e-6)
-    with pytest.raises(DemoError, match="no local Minari dataset 'otil/nope-v0'.*local datasets: otil/cartpole"):
+    with pytest.raises(DemoError, match="no local Minari dataset 'otil/nope-v0'.*local datasets: otil/cartpole"
+                                        ".*minari download otil/nope-v0"):
         import_minari("otil/nope-v0", out=out)
 
 
@@ -101,7 +102,7 @@ def test_minari_dataset_from_elsewhere_needs_the_env_id(tmp_path, monkeypatch):
     minari.create_dataset_from_buffers("other/pendulum/expert-v0", [buf], algorithm_name="x",
                                        observation_space=gym.spaces.Box(-np.inf, np.inf, (3,), np.float32),
                                        action_space=gym.spaces.Box(-2, 2, (1,), np.float32))
-    with pytest.raises(DemoError, match="not made by otil: give the otil environment id"):
+    with pytest.raises(DemoError, match="not made by otil and names no gymnasium environment"):
         import_minari("other/pendulum/expert-v0", out=str(tmp_path / "d.npz"))
     import_minari("other/pendulum/expert-v0", out=str(tmp_path / "d.npz"), env_id="gym:Pendulum-v1")
     s = load_demos(str(tmp_path / "d.npz"), env_id="gym:Pendulum-v1")
@@ -184,3 +185,19 @@ def test_crafted_pickles_run_no_code_and_plain_ones_load(tmp_path, protocol):
         pickle.dump([None, rng.normal(size=(2, 6, 5)).astype(np.float32), rng.normal(size=(2, 6, 1)),
                      rng.normal(size=(2, 6))], f, protocol=protocol)
     assert import_rot(str(rot), env_id="dmc:cartpole_swingup", out=str(tmp_path / "r.npz"))["num_demos"] == 2
+
+
+def test_minari_import_takes_the_environment_from_the_datasets_env_spec(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    import gymnasium as gym
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    env = gym.make("Pendulum-v1")
+    obs = np.stack([env.reset(seed=0)[0]] + [env.step(np.zeros(1, np.float32))[0] for _ in range(4)]).astype(np.float32)
+    buf = EpisodeBuffer(id=0, observations=obs, actions=np.zeros((4, 1), np.float32), rewards=[-1.0] * 4,
+                        terminations=[False] * 4, truncations=[False] * 3 + [True])
+    minari.create_dataset_from_buffers("other/pendulum/spec-v0", [buf], env=env, algorithm_name="x")
+    res = import_minari("other/pendulum/spec-v0", out=str(tmp_path / "d.npz"))
+    assert res["env_id"] == "gym:Pendulum-v1"
+    np.testing.assert_array_equal(load_demos(str(tmp_path / "d.npz"), env_id="gym:Pendulum-v1").observations[0], obs)

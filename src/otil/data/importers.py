@@ -160,9 +160,10 @@ def export_minari(path: str, *, dataset_id: str, data_format: str = "hdf5") -> d
 def import_minari(dataset_id: str, *, out: str, env_id: str | None = None) -> dict[str, Any]:
     """Convert the local Minari dataset ``dataset_id`` into the otil demo set ``out``.
 
-    ``env_id`` (otil's, e.g. dmc:cartpole_swingup) is needed unless the dataset was exported by otil.
+    ``env_id`` (otil's, e.g. dmc:cartpole_swingup) is taken, when not given, from a dataset otil
+    exported, or from the dataset's gymnasium ``env_spec`` (``Pendulum-v1`` -> ``gym:Pendulum-v1``).
     Observations must be a ``Box`` (states, or uint8 images C x H x W) or a ``Dict`` with ``state``
-    and/or ``pixels``.
+    and/or ``pixels``. A dataset that is not local: the error gives the ``minari download`` command.
     """
     minari = _minari()
     from gymnasium import spaces
@@ -171,12 +172,16 @@ def import_minari(dataset_id: str, *, out: str, env_id: str | None = None) -> di
         ds = minari.load_dataset(dataset_id)
     except Exception as exc:  # noqa: BLE001 - minari raises several kinds for a missing dataset
         local = ", ".join(sorted(minari.list_local_datasets())) or "none"
-        raise DemoError(f"no local Minari dataset {dataset_id!r} ({exc}); local datasets: {local}") from exc
+        raise DemoError(f"no local Minari dataset {dataset_id!r} ({exc}); local datasets: {local}. A dataset of "
+                        f"Minari's remote: minari download {dataset_id} (minari list remote lists them), then "
+                        "import again") from exc
     desc = ds.storage.metadata.get("description") or ""
     extra = json.loads(desc[len(_MINARI_TAG):]) if desc.startswith(_MINARI_TAG) else {}
-    env_id = env_id or extra.get("env_id")
+    spec = getattr(ds, "env_spec", None)
+    env_id = env_id or extra.get("env_id") or (f"gym:{spec.id}" if getattr(spec, "id", None) else None)
     if not env_id:
-        raise DemoError(f"{dataset_id} was not made by otil: give the otil environment id (env_id=..., --env)")
+        raise DemoError(f"{dataset_id} was not made by otil and names no gymnasium environment (env_spec): give "
+                        "the otil environment id (env_id=..., --env)")
     space = ds.observation_space
 
     def split(o: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
