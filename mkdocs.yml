@@ -11,6 +11,7 @@ nav:
   - Install: install.md
   - Results: results.md
   - Concepts: concepts.md
+  - "Tutorial: your own environment and demos": tutorial.md
   - Command line: cli.md
   - Reproducing the paper: reproduce.md
   - Rewarders in other libraries: integrations.md

@@ -49,3 +49,20 @@ def test_every_commands_help_wraps_its_prose_and_keeps_its_examples(monkeypatch,
         prose = [ln for ln in text.splitlines() if ln and not ln.startswith(" ")]
         assert all(len(ln) <= 80 for ln in prose), (name, max(prose, key=len))
     assert "  otil expert --env dmc:walker_walk --backbone ddpg" in sub.choices["expert"].format_help()
+
+
+def test_every_command_ends_its_help_with_examples_that_parse():
+    import shlex
+
+    from otil.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sp in sub.choices.items():
+        lines = [ln.split("#")[0].strip() for ln in (sp.epilog or "").splitlines() if ln.strip().startswith("otil ")]
+        assert any(ln.startswith(f"otil {name}") for ln in lines), f"otil {name} --help has no example"
+        for ln in lines:
+            if "..." in ln or "\\" in ln:  # an abridged or continued line
+                continue
+            for command in ln.split("&&"):  # a full command line: it must be one the parser takes
+                parser.parse_args(shlex.split(command)[1:])

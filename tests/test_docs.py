@@ -38,3 +38,14 @@ def test_the_sb3_demos_recipe_of_the_docs_runs(tmp_path, monkeypatch):
     exec(compile(code, "docs/integrations.md", "exec"), {})
     demos = load_demos(str(tmp_path / "pendulum.npz"), env_id="gym:Pendulum-v1")
     assert len(demos) == 10 and demos.observations[0].shape == (201, 3)
+
+
+def test_the_tutorials_python_blocks_run_in_order(tmp_path, monkeypatch):
+    text = open(os.path.join(ROOT, "docs", "tutorial.md")).read()
+    blocks = [b.split("```", 1)[0] for b in text.split("```python\n")[1:]]
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    for block in blocks:
+        exec(compile(block, "docs/tutorial.md", "exec"), scope)
+    assert len(scope["demos"]) == 10 and scope["rewards"].shape == (200,)
+    assert scope["demos"].returns.mean() > -400  # the toy controller swings the pendulum up

@@ -406,6 +406,30 @@ def _add_presets(sub: Any) -> None:
     pre.set_defaults(func=_presets)
 
 
+#: an example per command without one of its own (``--help`` ends with it)
+EXAMPLES = {
+    "rewards-demo": "  otil rewards-demo --preset otil --preset pwil   # two presets on the toy task",
+    "rl": "  otil rl --env dmc:walker_walk --backbone ddpg --hidden-dim 256 --lr 3e-4 --frames 300000 --out runs/walker\n"
+          "  otil rl --resume runs/walker --frames 500000      # train further from the last checkpoint\n"
+          "  otil rl --env dmc:cartpole_swingup --seeds 0-9 --out runs/cartpole10   # 10 seeds in one process",
+    "demos": "  otil demos --expert data/experts/walker_walk --num 10 --out walker.npz\n"
+             "  otil demos --expert data/experts/cartpole_swingup --pixels --out cartpole_pixels.npz   # with frames",
+    "quickstart": "  otil quickstart                                  # about 3 minutes on 2 CPU cores\n"
+                  "  otil quickstart --frames 30000 --out runs/qs --overwrite",
+    "eval": "  otil eval --run runs/otil --episodes 10 --video runs/otil/episode.mp4",
+    "report": "  otil report sweeps/fig7                           # a sweep: each figure's curves and table\n"
+              "  otil report --runs runs/otil runs/pwil --out report   # run directories\n"
+              "  otil report sweeps/fig4 --partial                 # draw unfinished runs as they are",
+    "figure": "  otil figure 2 --run runs/otil --out fig2.png\n  otil figure 3 --out fig3.png",
+    "import": "  otil import rot --file expert_demos.pkl --env dmc:cartpole_swingup --out cartpole.npz\n"
+              "  otil import minari --dataset mujoco/pendulum/expert-v0 --out pendulum.npz   # env from the dataset\n"
+              "  otil import imitation --file rollouts.pkl --env gym:Pendulum-v1 --out pendulum.npz",
+    "export": "  otil export minari --demos data/demos/cartpole_swingup.npz --dataset otil/cartpole/expert-v0",
+    "presets": "  otil presets            # Table 1's rows as otil resolves them from states\n"
+               "  otil presets --pixels",
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="otil",
@@ -417,6 +441,10 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_rewards_demo, _add_rl, _add_expert, _add_demos, _add_train, _add_quickstart, _add_eval,
                 _add_rescore, _add_report, _add_sweep, _add_figure, _add_import, _add_export, _add_presets):
         add(sub)
+    for name, sp in sub.choices.items():  # every command: wrapped prose, and an example at the end of --help
+        sp.formatter_class = _Help
+        if not sp.epilog and name in EXAMPLES:
+            sp.epilog = "example:\n" + EXAMPLES[name] if "\n" not in EXAMPLES[name] else "examples:\n" + EXAMPLES[name]
     return parser
 
 
