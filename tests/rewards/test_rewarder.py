@@ -194,3 +194,24 @@ def test_plain_float64_numpy_inputs_work(preset):
     demos = [np.cumsum(rng.normal(size=(40, 3)), axis=0) for _ in range(3)]
     r = make_rewarder(preset, demos)(np.cumsum(rng.normal(size=(30, 3)), axis=0))
     assert r.dtype == np.float32 and r.shape == (30,) and np.isfinite(r).all()
+
+
+@pytest.mark.parametrize("preset", ["otil", "pwil", "sil", "temporal_ot", "gwil"])
+def test_several_episodes_at_once_are_the_episodes_one_by_one(preset, demos):
+    rng = np.random.default_rng(3)
+    episodes = [smooth_traj(60, 6, 10 + s) + rng.normal(scale=0.1, size=(60, 6)) for s in range(5)]
+    # a batched Sinkhorn runs until its slowest element converges: where every element converges within a
+    # few iterations of the others (eps 0.1 here), the episodes agree to float32 rounding; at eps 0.01 on
+    # these costs one episode hits max_iter and the others run on with it, agreeing to about the tolerance
+    kw = {"eps": 0.1, "tol": 1e-6} if preset in ("otil", "sil") else {}
+    one, many = make_rewarder(preset, demos, **kw), make_rewarder(preset, demos, **kw)
+    want = [one(e) for e in episodes]  # rolling agent statistics: each call sees the episodes so far
+    got = many.rewards(episodes)
+    assert many.batchable() == (preset in ("otil", "pwil", "sil"))  # temporal_ot: context cost; gwil: Gromov
+    for w, g in zip(want, got):
+        np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-8)
+    assert many.episodes == one.episodes == 5 and many.last_info["chosen"] == one.last_info["chosen"]
+    mixed = many.rewards([episodes[0], episodes[1][:40]])  # two lengths: one call each
+    assert [len(r) for r in mixed] == [60, 40]
+    with pytest.raises(Exception, match="NaN"):
+        many.rewards([episodes[0], np.full((60, 6), np.nan)])

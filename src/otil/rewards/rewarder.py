@@ -409,6 +409,62 @@ class Rewarder:
             self.last_info["std_min"], self.last_info["std_max"] = history[-1][1], history[-1][2]
         return rewards.cpu().numpy().astype(np.float32)
 
+    def batchable(self) -> bool:
+        """Whether :meth:`rewards` solves several episodes in one batch (linear solvers, plain costs, absolute eps)."""
+        c = self.config
+        return c.solver in LINEAR_SOLVERS and c.context == 1 and c.eps_mode != "relative"
+
+    @torch.no_grad()
+    def rewards(self, episodes: list[Any]) -> list[np.ndarray]:
+        """Pseudo-rewards of several agent trajectories: ``[rewarder(e) for e in episodes]``, with one solve.
+
+        Each episode goes through the preprocessor in order (rolling agent statistics see them one
+        after the other, as separate calls would), then the costs of every episode against every
+        demo are solved as one batch, when the episodes have one length and :meth:`batchable`;
+        otherwise one call per episode. A batched Sinkhorn runs until its slowest element converges,
+        so results agree with separate calls to float32 rounding where the episodes converge alike,
+        and to about the solver's tolerance where one of them needs many more iterations.
+        ``last_info`` describes the last episode. What a batch saves is per-call overhead (on a CPU:
+        PWIL's greedy matching about 4.7x for 8 cartpole episodes; Sinkhorn, bound by arithmetic,
+        1.07x); on a GPU the batch fills the device.
+        """
+        obs = [self._check_agent(e) for e in episodes]
+        if len(obs) < 2 or not self.batchable() or len({o.shape[0] for o in obs}) > 1:
+            return [self(o) for o in obs]
+        cfg, pre = self.config, self.preprocessor
+        feats, experts = [], []
+        for o in obs:  # in order: the rolling agent statistics (which also scale the demos) see each episode
+            pre.observe(o)  # as a separate call would
+            feats.append(pre.transform(o))
+            experts.append(self._expert_features()[0])
+        xa, XE = torch.stack(feats), torch.stack(experts)  # (E, n, k), (E, N, M, k)
+        mask = self._expert_features()[1]  # (N, M)
+        if xa.shape[-1] != XE.shape[-1]:
+            raise RewarderInputError(f"agent embeddings have dimension {xa.shape[-1]}, demos {XE.shape[-1]}")
+        E, n, N = xa.shape[0], xa.shape[1], XE.shape[1]
+        C = COSTS[cfg.cost](xa.unsqueeze(1), XE)  # (E, N, n, M)
+        P, info = self._solve(C.reshape(E * N, n, -1), mask.repeat(E, 1), n)
+        if cfg.solver in _PATH_SOLVERS:
+            P.div_(n)
+        pseudo = P.mul_(C.reshape(E * N, n, -1)).sum(-1).neg_().reshape(E, N, n)
+        out = []
+        for e in range(E):
+            ot_costs = -pseudo[e].sum(-1)
+            squashed = squash(pseudo[e], kind=cfg.squash, scale=cfg.scale, beta=cfg.beta, T=n, d=xa.shape[-1])
+            r, chosen = aggregate(squashed, ot_costs, kind=cfg.aggregate, top_k=cfg.top_k)
+            r, reward_scale = self.normalizer(r)
+            if not torch.isfinite(r).all():  # pragma: no cover - a bug, never an input
+                raise FloatingPointError(f"rewarder produced non-finite rewards (solver {cfg.solver}); please report")
+            out.append(r.cpu().numpy().astype(np.float32))
+            self.episodes += 1
+            self.last_info = {"chosen": chosen, "costs": ot_costs.cpu().numpy(), "iterations": info.iterations,
+                              "marginal_error": float(info.marginal_error.max()), "converged": info.converged,
+                              "non_converged": self.non_converged, "reward_scale": reward_scale}
+        if not info.converged:
+            self.non_converged += E
+            self.last_info["non_converged"] = self.non_converged
+        return out
+
     # -- hooks for the training loop --------------------------------------
     def sync(self, encoder: nn.Module) -> None:
         """Copy the agent's encoder into an encoder-based preprocessor (Eq. 10)."""
