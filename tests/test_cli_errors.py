@@ -100,7 +100,7 @@ def test_malformed_demo_files_are_demo_errors(tmp_path, make, message):
     ("rl", ["--matmul-dtype", "bfloat16"], "--matmul-dtype sets the products of a batched group of seeds; add --seeds"),
     ("rl", ["--seeds", "0-2", "--seed", "4"], "give --seed (one run) or --seeds (several in one process), not both"),
     ("rl", ["--seeds", "0,0"], "--seeds lists a seed twice"),
-    ("train", ["--seeds", "0-1", "--backbone", "ddpg"], "ddpg runs one seed per process"),
+    ("rl", ["--seeds", "0-1", "--obs", "pixels"], "drqv2 runs one seed per process"),
     ("rl", ["--wandb-project", "p"], "--wandb-project / --wandb-group / --wandb-name set up W&B logging; add --wandb"),
 ])
 def test_bad_seed_groups_are_one_line(tmp_path, capsys, command, flags, message):

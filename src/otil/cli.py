@@ -40,7 +40,7 @@ def _seeds_flags(parser: argparse.ArgumentParser) -> None:
     """--seeds and --matmul-dtype of ``otil rl`` and ``otil train``."""
     parser.add_argument("--seeds", default=None, metavar="SEEDS",
                         help="train these seeds (e.g. 0-9 or 0,2,5) in one process as one batched computation, each "
-                        "a run of its own under OUT/seed_<s> (SAC from states; several times the frames/s of one run "
+                        "a run of its own under OUT/seed_<s> (SAC or DDPG from states; several times the frames/s of one run "
                         "per seed on a CPU, docs/benchmarks.md). --resume OUT continues them all")
     parser.add_argument("--matmul-dtype", choices=["float32", "bfloat16"], default=None,
                         help="with --seeds: the hidden layers' products in float32 (default) or bfloat16 (faster on "
@@ -351,7 +351,7 @@ def _add_sweep(sub: Any) -> None:
                     help="submitit: slurm, or local (submitit's local executor, this machine); auto: slurm where "
                     "sbatch exists")
     sw.add_argument("--batch-seeds", action="store_true",
-                    help="run the cells that differ only in their seed (SAC from states) in one process as one "
+                    help="run the cells that differ only in their seed (SAC or DDPG from states) in one process as one "
                     "batched group of seeds (as otil train --seeds; each stays its own cell and run directory); "
                     "a group takes one worker and --threads-per-run threads")
     _wandb_flags(sw)

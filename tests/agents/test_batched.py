@@ -112,3 +112,43 @@ def test_batched_seeds_each_learn_a_one_step_bandit(matmul_dtype):
     final = agent.act(obs, 10**6, eval_mode=True)[:, 0]
     assert np.all(np.abs(final - 0.5) < 0.15), final
     assert len(set(np.round(final, 6))) == agent.k  # four different seeds, not one agent four times
+
+
+DDPG_CFG = dict(hidden_dim=32, feature_dim=8, lr=1e-3, batch_size=16, seed_frames=0, update_every=1, std_schedule_steps=100)
+
+
+def _flat_ddpg(agent) -> torch.Tensor:
+    sd = agent.state_dict()
+    return torch.cat([t.flatten() for key in ("actor", "critic", "critic_target") for t in sd[key].values()])
+
+
+def test_a_batched_ddpg_update_is_each_seeds_own_update_and_round_trips_its_checkpoint(monkeypatch):
+    from otil.agents.batched import BatchedDDPG
+    from otil.agents.drqv2 import DrQv2, DrQv2Config
+
+    monkeypatch.setattr(torch, "randn_like", torch.zeros_like)  # no exploration / smoothing noise: deterministic
+    cfg = DrQv2Config(**DDPG_CFG)
+    separate = [DrQv2(obs_shape=(3,), action_dim=2, config=cfg, action_repeat=1, seed=s) for s in SEEDS]
+    batched = BatchedDDPG(obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg, action_repeat=1)
+    for k, a in enumerate(separate):
+        assert torch.equal(_flat_ddpg(batched.agent(k)), _flat_ddpg(a))
+    replays = _replays(3)
+    for step in range(3):
+        got = batched.update(replays, step)
+        want = [a.update(r, step) for a, r in zip(separate, replays)]
+        for g, w in zip(got, want):
+            assert g.keys() == w.keys() and all(abs(g[n] - w[n]) <= 1e-4 * (1 + abs(w[n])) for n in w), (g, w)
+    for k, a in enumerate(separate):
+        torch.testing.assert_close(_flat_ddpg(batched.agent(k)), _flat_ddpg(a), rtol=1e-4, atol=1e-5)
+    obs = np.random.default_rng(1).normal(size=(len(SEEDS), 3)).astype(np.float32)
+    acts = batched.act(obs, 10, eval_mode=True)
+    for k, a in enumerate(separate):
+        np.testing.assert_allclose(acts[k], a.act(obs[k], 10, eval_mode=True), rtol=1e-4, atol=1e-5)
+    fresh = []
+    for s, sd in zip(SEEDS, batched.state_dicts()):  # DrQv2's own format: what a separate resume reads
+        a = DrQv2(obs_shape=(3,), action_dim=2, config=cfg, action_repeat=1, seed=100 + s)
+        a.load_state_dict(sd)
+        fresh.append(a)
+    resumed = BatchedDDPG(obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg, action_repeat=1)
+    resumed.load_agents(fresh)
+    assert batched.update(replays, 3) == resumed.update(replays, 3)  # Adam moments and generators came along

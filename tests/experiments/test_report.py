@@ -171,3 +171,16 @@ def test_median_frames_to_90_counts_a_seed_that_never_got_there_as_later_than_an
     assert median_hit([65_000, 85_000, 65_000]) == 65_000
     assert median_hit([80_000, None, None]) is None  # 1 of 3: the median seed never got there
     assert median_hit([10, None]) is None and median_hit([]) is None
+
+
+def test_a_report_of_runs_lists_the_commands_that_made_them(tmp_path):
+    from otil.cli import main
+    from otil.experiments.report import report
+
+    for s in (0, 1):
+        assert main(["rl", "--env", "dmc:cartpole_swingup", "--frames", "1000", "--hidden-dim", "32",
+                     "--eval-every", "500", "--eval-episodes", "1", "--seed", str(s), "--out",
+                     str(tmp_path / "runs" / f"s{s}"), "--no-progress"]) == 0
+    res = report([str(tmp_path / "runs")], str(tmp_path / "rep"))
+    assert len(res["commands"]) == 2 and all(c.startswith("otil rl --env dmc:cartpole_swingup") for c in res["commands"])
+    assert res["commands"][1] in (tmp_path / "rep" / "summary.md").read_text()

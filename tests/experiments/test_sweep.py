@@ -357,9 +357,10 @@ def test_batch_seeds_groups_the_cells_that_differ_only_in_their_seed():
     cells["ddpg0"] = {"params": {"env_id": ENV, "obs": "states", "method": "otil", "seed": 0, "backbone": "ddpg"}}
     cells["ddpg1"] = {"params": {"env_id": ENV, "obs": "states", "method": "otil", "seed": 1, "backbone": "ddpg"}}
     cells["px0"] = {"params": {"env_id": ENV, "obs": "pixels", "method": "otil", "seed": 0, "backbone": None}}
+    cells["px1"] = {"params": {"env_id": ENV, "obs": "pixels", "method": "otil", "seed": 1, "backbone": None}}
     units = sw.seed_units([(cid, f"/d/{cid}") for cid in cells], cells)
     assert sorted([cid for cid, _ in u] for u in units) == [
-        ["ddpg0"], ["ddpg1"], ["otil0", "otil1", "otil2"], ["pwil0", "pwil1", "pwil2"], ["px0"]]
+        ["ddpg0", "ddpg1"], ["otil0", "otil1", "otil2"], ["pwil0", "pwil1", "pwil2"], ["px0"], ["px1"]]
 
 
 def test_a_batched_sweep_stops_and_resumes_each_seed_as_its_own_cell(tmp_path):

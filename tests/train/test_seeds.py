@@ -28,11 +28,12 @@ def rows(path, key):
         return [(int(r["frame"]), float(r[key])) for r in csv.DictReader(f)]
 
 
-def test_a_groups_seed_phase_is_each_seeds_separate_run(tmp_path):
+@pytest.mark.parametrize("backbone", ["sac", "ddpg"])
+def test_a_groups_seed_phase_is_each_seeds_separate_run(tmp_path, backbone):
     # no learning within the budget: actions come from each seed's own generator, so every episode's true
     # return must equal the separate run's exactly (same env seeds, same episode ends), and the evaluations
     # of the same initial weights agree to float rounding (batched products)
-    kw = {**KW, "seed_frames": 3000}
+    kw = {**KW, "seed_frames": 3000, "backbone": backbone}
     g = rl(out=str(tmp_path / "g"), frames=2000, seeds=[3, 4], **kw)
     assert g["seeds"] == [3, 4] and not g["interrupted"]
     for s in (3, 4):
@@ -90,8 +91,8 @@ def test_imitation_seeds_each_have_their_rewarder_demos_and_normalised_score(tmp
 
 
 def test_bad_groups_are_refused_with_what_to_do(tmp_path):
-    with pytest.raises(ValueError, match="trains SAC from states.*ddpg runs one seed per process"):
-        rl(out=str(tmp_path / "d"), frames=2000, seeds=[0, 1], backbone="ddpg", **KW)
+    with pytest.raises(ValueError, match="trains SAC or DDPG from states.*drqv2 runs one seed per process"):
+        rl(out=str(tmp_path / "d"), frames=2000, seeds=[0, 1], obs="pixels", **KW)
     with pytest.raises(ValueError, match="lists a seed twice"):
         rl(out=str(tmp_path / "t"), frames=2000, seeds=[0, 0], **KW)
     with pytest.raises(ValueError, match="--video is not written with --seeds"):

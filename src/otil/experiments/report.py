@@ -313,6 +313,25 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def run_commands(runs: list[Run]) -> list[str]:
+    """The distinct command lines the runs were started with (``provenance.argv`` in their config.json),
+    in the runs' order; runs made before otil recorded them, or from Python, have none."""
+    import shlex
+
+    out: list[str] = []
+    for r in runs:
+        try:
+            with open(os.path.join(r.path, "config.json")) as f:
+                argv = (json.load(f).get("provenance") or {}).get("argv")
+        except (OSError, ValueError):
+            continue
+        if argv and argv[0] == "otil":
+            line = shlex.join(argv)
+            if line not in out:
+                out.append(line)
+    return out
+
+
 def report(paths: list[str], out: str, *, partial: bool = False) -> dict[str, Any]:
     """Write ``curves.png``, ``normalized.png`` (when demos give an expert return) and ``summary.md`` to ``out``.
 
@@ -334,15 +353,19 @@ def report(paths: list[str], out: str, *, partial: bool = False) -> dict[str, An
     if left_out:
         table += "\n\nNot finished, left out (--partial draws them): " + ", ".join(
             f"{r.path} ({r.method}, seed {r.seed}, last evaluation at {r.frames[-1]} frames)" for r in left_out)
+    commands = run_commands(runs)
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("# otil report\n\nRuns: " + ", ".join(paths) + "\n\n" + table + "\n\n"
                 f"Intervals ([lo, hi]) and bands: {CI_NOTE} (percentile bootstrap). Normalised: "
                 "(R - R_random) / (R_expert - R_random).\n")
+        if commands:
+            f.write("\nThe commands that made these runs (from their config.json; otil train --config "
+                    "RUN/config.json runs one again):\n\n" + "".join(f"    {c}\n" for c in commands))
     files.append(os.path.join(out, "summary.md"))
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(rows, f, indent=2)
     return {"rows": rows, "table": table, "files": files, "runs": len(runs),
-            "left_out": [r.path for r in left_out]}
+            "left_out": [r.path for r in left_out], "commands": commands}
 
 
 # -- robust aggregates across tasks (Agarwal et al. 2021) ---------------------------------------------------

@@ -35,7 +35,7 @@ task with ``cpus_per_run`` CPUs and ``gpus_per_run`` GPUs (fractions let runs
 share a GPU) to the cluster at ``address`` (None starts a local instance). On
 a multi-machine cluster the sweep directory and the demos must be on a
 filesystem every node sees, and every node needs otil installed. With ``batch_seeds``
-(``--batch-seeds``) the cells that differ only in their seed (SAC from states) run as one process,
+(``--batch-seeds``) the cells that differ only in their seed (SAC or DDPG from states) run as one process,
 a batched group of seeds (:mod:`otil.train.seeds`), on either engine.
 
 Modules: :mod:`~otil.experiments.grid` plans (grid, checks, demos, cell ids),
@@ -75,7 +75,7 @@ def run(
 ) -> dict[str, Any]:
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
 
-    ``batch_seeds``: cells that differ only in their seed (SAC from states) run in one process as one
+    ``batch_seeds``: cells that differ only in their seed (SAC or DDPG from states) run in one process as one
     batched group of seeds (:mod:`otil.train.seeds`), each still its own cell and run directory.
     ``wandb``: each cell logs to Weights & Biases too, as a run named by its cell id in the group
     ``wandb["group"]`` (default: the sweep directory's name); the settings reach the cells through
@@ -105,8 +105,8 @@ def run(
 
 
 def batchable(params: dict[str, Any]) -> bool:
-    """Whether a cell's run can join a batched group of seeds: SAC from states (``otil train --seeds``)."""
-    return (params.get("obs") == "states" and params.get("backbone") in (None, "sac")
+    """Whether a cell's run can join a batched group of seeds: SAC or DDPG from states (``otil train --seeds``)."""
+    return (params.get("obs") == "states" and params.get("backbone") in (None, "sac", "ddpg")
             and not str(params.get("env_id", "")).startswith("atari:") and not params.get("video"))
 
 

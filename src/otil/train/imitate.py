@@ -205,7 +205,7 @@ def imitate(
     expert's return and the normalised score, :mod:`otil.train.scores`). A directory that already holds
     a run is refused unless ``resume`` (a finished run: nothing changes) or
     ``overwrite`` (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those
-    seeds (SAC from states) in this process as one batched computation, each a run of its own under
+    seeds (SAC or DDPG from states) in this process as one batched computation, each a run of its own under
     ``out/seed_<s>`` with its own rewarder (:mod:`otil.train.seeds`); ``seed`` is then unused.
     ``seed_dirs``: the seeds' run directories instead (a sweep's cells; no ``out/seeds.json``).
     ``wandb``: log to Weights & Biases too, with these settings (:mod:`otil.train.wandb_log`).

@@ -146,15 +146,16 @@ def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrit
     cells itself, does not). Returns ``{"seeds", "runs", "summaries", ...}`` with the mean final return
     and the process's frames/s.
     """
-    from otil.agents.batched import MATMUL_DTYPES, BatchedSAC
+    from otil.agents.batched import MATMUL_DTYPES, BatchedDDPG, BatchedSAC
     from otil.train.seeds import SeedRun, train_seeds, write_group
 
     seeds = [j.loop.seed for j in jobs]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds lists a seed twice: {seeds}")
-    if jobs[0].backbone != "sac":
-        raise ValueError(f"--seeds trains SAC from states as one batched computation; {jobs[0].backbone} runs one "
-                         "seed per process: give --seed, or run the seeds side by side with otil sweep --workers")
+    batched = {"sac": BatchedSAC, "ddpg": BatchedDDPG}
+    if jobs[0].backbone not in batched:
+        raise ValueError(f"--seeds trains SAC or DDPG from states as one batched computation; {jobs[0].backbone} runs "
+                         "one seed per process: give --seed, or run the seeds side by side with otil sweep --workers")
     if any(j.wandb for j in jobs):
         raise ValueError("--wandb logs one run per process; with --seeds run the seeds as a sweep "
                          "(otil sweep --wandb: one W&B run per cell) or log the TensorBoard files (wandb sync --sync-tensorboard)")
@@ -173,9 +174,9 @@ def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrit
         if group_file and not resume:
             write_group(out, command=command, seeds=seeds, matmul_dtype=matmul_dtype)
         a0, env = jobs[0].agent, jobs[0].env
-        agent = BatchedSAC(obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0], seeds=seeds,
-                           config=a0.config, action_repeat=int(getattr(env, "action_repeat", 1)), device=str(a0.device),
-                           matmul_dtype=matmul_dtype)
+        agent = batched[jobs[0].backbone](obs_dim=env.observation_space.shape[0], action_dim=env.action_space.shape[0],
+                                          seeds=seeds, config=a0.config, action_repeat=int(getattr(env, "action_repeat", 1)),
+                                          device=str(a0.device), matmul_dtype=matmul_dtype)
         agent.load_agents([j.agent for j in jobs])
         np.random.seed(seeds[0])
         torch.manual_seed(seeds[0])
@@ -225,7 +226,7 @@ def rl(
     (:mod:`otil.train.rundir`); one process at a time writes it. ``seeds``: train those seeds (SAC
     from states) in this process as one batched computation, each a run of its own under
     ``out/seed_<s>`` (:mod:`otil.train.seeds`; ``matmul_dtype="bfloat16"`` for the hidden layers'
-    products); ``seed`` is then unused. ``wandb``: log to Weights & Biases too, with these settings
+    products; SAC and DDPG); ``seed`` is then unused. ``wandb``: log to Weights & Biases too, with these settings
     (:mod:`otil.train.wandb_log`: project, group, name, ...; ``{}`` is off).
     """
     kw = dict(env_id=env_id, obs=obs, frames=frames, hidden_dim=hidden_dim, seed_frames=seed_frames,

@@ -1,7 +1,7 @@
 """K seeds of one run in one process (issue 24): ``otil rl --seeds 0-9``, ``otil train --seeds 0-9``.
 
 Algorithm 1 for K seeds at once, each with its own environments, replay buffer and rewarder, and
-one :class:`~otil.agents.batched.BatchedSAC` that acts and updates for all K as one batched
+one :class:`~otil.agents.batched.BatchedSAC` (or ``BatchedDDPG``) that acts and updates for all K as one batched
 computation (small networks are bound by per-call overhead, so K seeds cost far less than K runs;
 ``docs/benchmarks.md``, the seeds table).
 
@@ -102,7 +102,7 @@ def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress
                 on_resume: Callable[[], None] | None = None) -> list[dict[str, Any]]:
     """Algorithm 1 for every seed of ``runs`` at once, with one batched ``agent``; a summary per seed.
 
-    ``agent`` is a :class:`~otil.agents.batched.BatchedSAC` over the seeds in order. ``config`` is the
+    ``agent`` is a :class:`~otil.agents.batched.BatchedSAC` or ``BatchedDDPG`` over the seeds in order. ``config`` is the
     shared budget and intervals (``config.seed`` is unused: each run has its own). Checkpoints, SIGINT /
     SIGTERM, ``resume`` and ``on_resume`` behave per seed as :func:`otil.train.loop.train` does.
     """
