@@ -394,18 +394,19 @@ def test_submitit_engine_runs_each_cell_as_a_job_requeued_from_its_checkpoint_at
     pytest.importorskip("submitit")  # the slurm extra is part of make test's install
     out = str(tmp_path / "s")
     # submitit's local executor signals a job (USR2, as SLURM does before a time limit or on pre-emption)
-    # signal_delay_s before its limit: here 12 s into each 60 s job, mid-run; the job checkpoints its cell
-    # and is requeued, and the cell goes on from its checkpoint
-    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=3000, demos=SHIPPED_DEMOS, progress=False,
+    # signal_delay_s before its limit: here 10 s into each 60 s job, mid-run (a 9000-frame cell takes 25 s on
+    # CI's machine, start-up included); the job checkpoints its cell and is requeued (again, if the next
+    # attempt is signalled too), and the cell goes on from its checkpoint
+    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=9000, demos=SHIPPED_DEMOS, progress=False,
                    defaults={**TINY, "checkpoint_every": 1000}, engine="submitit",
-                   slurm={"cluster": "local", "time_min": 1, "signal_delay_s": 48})
+                   slurm={"cluster": "local", "time_min": 1, "signal_delay_s": 50})
     assert res["counts"]["done"] == 2, sw.load_manifest(out)
     cells = [os.path.join(out, c["dir"]) for c in sw.load_manifest(out)["cells"].values()]
     for d in cells:
         log = open(os.path.join(d, "log.txt")).read()
         assert "resuming" in log, log  # requeued at least once, from its checkpoint
         frames = [int(r.split(",")[0]) for r in open(os.path.join(d, "train.csv")).read().split()[1:]]
-        assert frames == [1000, 2000, 3000]  # no gap, no duplicate
+        assert frames == list(range(1000, 9001, 1000))  # no gap, no duplicate
     assert any(f.endswith("_submitted.pkl") for f in os.listdir(os.path.join(out, "submitit")))  # the job files
 
 

@@ -60,21 +60,21 @@ def test_a_reward_override_is_one_flag(tmp_path):
 def test_train_resumes_after_a_stop_with_the_same_results(tmp_path, monkeypatch):
     import signal
 
-    from otil.train import imitate as imitate_mod
+    from otil.train.imitate import LoopRewarder  # (otil.train.imitate is the function; the module by its path)
 
     kw = {**FAST, "frames": 3000, "checkpoint_every": 1000, "method": "sil"}  # SIL: a rewarder with its own state
     full = imitate(out=str(tmp_path / "full"), **kw)
-    original = imitate_mod.LoopRewarder.__call__
+    original = LoopRewarder.__call__
 
     def stop_after_first_episode(self, next_obs):
         if self.episodes == 1:
             os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the loop checkpoints at this episode's end and stops
         return original(self, next_obs)
 
-    monkeypatch.setattr(imitate_mod.LoopRewarder, "__call__", stop_after_first_episode)
+    monkeypatch.setattr(LoopRewarder, "__call__", stop_after_first_episode)
     part = imitate(out=str(tmp_path / "part"), **kw)
     assert part["interrupted"] and part["frames"] == 2000
-    monkeypatch.setattr(imitate_mod.LoopRewarder, "__call__", original)
+    monkeypatch.setattr(LoopRewarder, "__call__", original)
     resumed = resume_imitate(str(tmp_path / "part"), progress=False)
     assert resumed["final_eval_return"] == full["final_eval_return"]
     ref, got = (list(csv.DictReader(open(tmp_path / d / "train.csv"))) for d in ("full", "part"))
