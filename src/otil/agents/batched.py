@@ -201,6 +201,16 @@ class _StackedAgents:
         """Each seed's checkpoint, in its plain agent's format."""
         return [self.agent(k).state_dict() for k in range(self.k)]
 
+    def _batch(self, replays: list[Any], step: int) -> tuple[Tensor, ...] | None:
+        """Each seed's mini-batch from its own replay (its own generator), stacked ``(K, B, ...)``:
+        obs, action, next_obs, reward, discount; None when no update is due at ``step``."""
+        c = self.config  # type: ignore[attr-defined]
+        if step % c.update_every or min(len(r) for r in replays) < c.batch_size or step < self.seed_steps:
+            return None
+        bs = [r.sample(c.batch_size, a.rng, self.device) for r, a in zip(replays, self.agents)]  # type: ignore[attr-defined]
+        obs, action, next_obs = (torch.stack([getattr(b, f).float() for b in bs]) for f in ("obs", "action", "next_obs"))
+        return obs, action, next_obs, torch.stack([b.reward for b in bs]), torch.stack([b.discount for b in bs])
+
     def _seed_actions(self) -> np.ndarray:
         """Uniform actions of the seed phase, each seed from its own generator (as its separate run)."""
         return np.stack([a.rng.uniform(-1.0, 1.0, size=self.action_dim).astype(np.float32) for a in self.agents])
@@ -290,11 +300,10 @@ class BatchedSAC(_StackedAgents):
     def update(self, replays: list[ReplayBuffer], step: int) -> list[dict[str, float]]:
         """One gradient step of every seed (each on a batch of its own replay); per-seed metrics."""
         c = self.config
-        if step % c.update_every or min(len(r) for r in replays) < c.batch_size or step < self.seed_steps:
+        batch = self._batch(replays, step)
+        if batch is None:
             return [{} for _ in range(self.k)]
-        bs = [r.sample(c.batch_size, a.rng, self.device) for r, a in zip(replays, self.agents)]
-        obs, action, next_obs = (torch.stack([getattr(b, f).float() for b in bs]) for f in ("obs", "action", "next_obs"))
-        reward, discount = torch.stack([b.reward for b in bs]), torch.stack([b.discount for b in bs])
+        obs, action, next_obs, reward, discount = batch
         alpha = self.log_alpha.exp().detach()[:, None]  # (K, 1)
         with torch.no_grad():
             na, nlogp = self._sample(next_obs)
@@ -415,11 +424,10 @@ class BatchedDDPG(_StackedAgents):
     def update(self, replays: list[Any], step: int) -> list[dict[str, float]]:
         """One gradient step of every seed (each on a batch of its own replay); per-seed metrics."""
         c = self.config
-        if step % c.update_every or min(len(r) for r in replays) < c.batch_size or step < self.seed_steps:
+        batch = self._batch(replays, step)
+        if batch is None:
             return [{} for _ in range(self.k)]
-        bs = [r.sample(c.batch_size, a.rng, self.device) for r, a in zip(replays, self.agents)]
-        obs, action, next_obs = (torch.stack([getattr(b, f).float() for b in bs]) for f in ("obs", "action", "next_obs"))
-        reward, discount = torch.stack([b.reward for b in bs]), torch.stack([b.discount for b in bs])
+        obs, action, next_obs, reward, discount = batch
         std = self.std(step)
         with torch.no_grad():
             mu = self._mu(next_obs)

@@ -147,7 +147,7 @@ class RunLogs:
         self.train_log = CSVLog(os.path.join(out, "train.csv"),
                                 ["frame", "step", "episode", "true_return", "imitation_return", "length", "wall_time", "fps"])
 
-    def eval(self, ret: float, *, frame: int, step: int, episode: int, wall: float) -> None:
+    def evaluation(self, ret: float, *, frame: int, step: int, episode: int, wall: float) -> None:
         self.eval_log.write({"frame": frame, "step": step, "episode": episode, "eval_return": ret,
                              "wall_time": wall, "fps": frame / max(wall, 1e-9)})
         self.tb.add_scalar("eval/return", ret, frame)
@@ -304,7 +304,7 @@ def train(
         return ret
 
     def log_eval(ret: float) -> None:
-        logs.eval(ret, frame=step * repeat, step=step, episode=episode, wall=time.time() - t0)
+        logs.evaluation(ret, frame=step * repeat, step=step, episode=episode, wall=time.time() - t0)
 
     bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True)
     metrics: dict[str, float] = {}

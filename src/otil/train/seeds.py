@@ -170,7 +170,7 @@ def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress
         times["eval"] += clock() - t
         for run, log, ret in zip(runs, logs, rets):
             run.counters["last_eval"] = ret
-            log.eval(ret, frame=step * repeat, step=step, episode=run.counters["episode"], wall=time.time() - t0)
+            log.evaluation(ret, frame=step * repeat, step=step, episode=run.counters["episode"], wall=time.time() - t0)
             run.counters["next_eval"] += config.eval_every
 
     bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True,
