@@ -8,9 +8,10 @@ from typing import Any
 import numpy as np
 
 
-def timed_loop(env: Any, agent: Any, replay: Any, seed_steps: int, steps: int) -> tuple[float, float]:
+def timed_loop(env: Any, agent: Any, replay: Any, seed_steps: int, steps: int, warmup: int = 0) -> tuple[float, float]:
     """Run ``seed_steps`` untimed then ``steps`` timed agent steps with updates.
 
+    ``warmup``: untimed updates before the timed steps (a compiled agent compiles at its first update).
     Returns (frames per second at action repeat 2, share of wall time in env.step).
     """
     obs, _ = env.reset(seed=0)
@@ -18,6 +19,8 @@ def timed_loop(env: Any, agent: Any, replay: Any, seed_steps: int, steps: int) -
     t_env, t0 = 0.0, 0.0
     for step in range(1, seed_steps + steps + 1):
         if step == seed_steps + 1:
+            for _ in range(warmup):
+                agent.update(replay, step + step % 2)  # a step that updates
             t0, t_env = time.perf_counter(), 0.0
         a = agent.act(obs, step, eval_mode=False)
         te = time.perf_counter()
@@ -37,7 +40,8 @@ def timed_loop(env: Any, agent: Any, replay: Any, seed_steps: int, steps: int) -
     return 2 * steps / wall, t_env / wall
 
 
-def timed_batched_loop(envs: list[Any], agent: Any, replays: list[Any], seed_steps: int, steps: int) -> float:
+def timed_batched_loop(envs: list[Any], agent: Any, replays: list[Any], seed_steps: int, steps: int,
+                       warmup: int = 0) -> float:
     """:func:`timed_loop` for K seeds in one process: K environments stepped in lockstep, one batched act and
     one batched update per step (``agent``: :class:`otil.agents.batched.BatchedSAC`).
 
@@ -49,6 +53,8 @@ def timed_batched_loop(envs: list[Any], agent: Any, replays: list[Any], seed_ste
     t0 = 0.0
     for step in range(1, seed_steps + steps + 1):
         if step == seed_steps + 1:
+            for _ in range(warmup):
+                agent.update(replays, step + step % 2)  # a step that updates
             t0 = time.perf_counter()
         acts = agent.act(obs, step, eval_mode=False)
         step_envs(envs, obs, acts, eps, replays)

@@ -12,6 +12,8 @@
 #    130); prints frames/s and the evaluation returns reached. Files: $OUT/pixels_*.
 # 3. The seeds table of benchmarks/throughput.py on the device (issue 24): K = 1 and 10 SAC seeds in one
 #    batched process against K processes, hidden 256 and 1024, float32 and bfloat16 products. $OUT/seeds.log.
+# 4. Its compile table: eager against --compile reduce-overhead (torch.compile + CUDA graphs), K = 1 and 10,
+#    hidden 256. $OUT/compile.log.
 set -uo pipefail
 OUT=${OUT:-gpu_out}
 MINUTES=${PIXEL_MINUTES:-6}
@@ -51,4 +53,7 @@ for r in evals:
 PY
 python benchmarks/throughput.py --seeds-only --device "$DEVICE" --hidden 256 1024 --seeds 1 10 --steps 500 \
   --seed-steps 600 2>&1 | tee "$OUT/seeds.log"
+mode=$([ "$DEVICE" = cuda ] && echo reduce-overhead || echo default)
+python benchmarks/throughput.py --compile "$mode" --device "$DEVICE" --hidden 256 --seeds 10 --steps 500 \
+  --seed-steps 600 2>&1 | tee "$OUT/compile.log"
 exit "$tests"

@@ -35,30 +35,35 @@ from otil.data import ReplayBuffer  # noqa: E402
 from otil.envs import make  # noqa: E402
 
 from otil.agents.batched import BatchedSAC  # noqa: E402
+from otil.agents.compiled import compile_losses  # noqa: E402
 
 from _loop import timed_batched_loop, timed_loop  # noqa: E402
 
 ENV = "dmc:cartpole_swingup"
 
 
-def otil_fps(hidden: int, seed_steps: int, steps: int, device: str = "cpu") -> tuple[float, float]:
-    """Frames/s of otil's loop body (act, env step, episode-level replay insertion, update)."""
+def otil_fps(hidden: int, seed_steps: int, steps: int, device: str = "cpu", compile_mode: str | None = None
+             ) -> tuple[float, float]:
+    """Frames/s of otil's loop body (act, env step, episode-level replay insertion, update).
+
+    ``compile_mode``: the agent's losses compiled (``--compile``), compilation before the timed steps."""
     env = make(ENV, seed=0)
     cfg = SACConfig(hidden_dim=hidden, seed_frames=2 * seed_steps)
-    agent = SAC(obs_dim=5, action_dim=1, config=cfg, action_repeat=2, seed=0, device=device)
+    agent = compile_losses(SAC(obs_dim=5, action_dim=1, config=cfg, action_repeat=2, seed=0, device=device),
+                           mode=compile_mode)
     rb = ReplayBuffer(capacity=seed_steps + steps + 10, obs_shape=(5,), action_shape=(1,))
-    return timed_loop(env, agent, rb, seed_steps, steps)
+    return timed_loop(env, agent, rb, seed_steps, steps, warmup=3 if compile_mode else 0)
 
 
 def batched_fps(hidden: int, k: int, seed_steps: int, steps: int, matmul_dtype: str = "float32",
-                device: str = "cpu") -> float:
+                device: str = "cpu", compile_mode: str | None = None) -> float:
     """Total frames/s of K seeds in one process (BatchedSAC, K environments in lockstep)."""
     cfg = SACConfig(hidden_dim=hidden, seed_frames=2 * seed_steps)
     envs = [make(ENV, seed=s) for s in range(k)]
-    agent = BatchedSAC(obs_dim=5, action_dim=1, seeds=list(range(k)), config=cfg, action_repeat=2,
-                       matmul_dtype=matmul_dtype, device=device)
+    agent = compile_losses(BatchedSAC(obs_dim=5, action_dim=1, seeds=list(range(k)), config=cfg, action_repeat=2,
+                                      matmul_dtype=matmul_dtype, device=device), mode=compile_mode)
     rbs = [ReplayBuffer(capacity=seed_steps + steps + 10, obs_shape=(5,), action_shape=(1,)) for _ in range(k)]
-    return timed_batched_loop(envs, agent, rbs, seed_steps, steps)
+    return timed_batched_loop(envs, agent, rbs, seed_steps, steps, warmup=3 if compile_mode else 0)
 
 
 def separate_fps(hidden: int, k: int, seed_steps: int, steps: int, device: str = "cpu") -> float:
@@ -108,6 +113,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 10],
                     help="K for the seeds table: K seeds in one batched process against K processes (default 1 4 10)")
     ap.add_argument("--seeds-only", action="store_true", help="only the seeds table (no SB3)")
+    ap.add_argument("--compile", nargs="?", const="default", default=None, metavar="MODE",
+                    help="only the compile table: eager against --compile MODE (default 'default'; 'reduce-overhead' "
+                    "on CUDA), one seed (SAC) and the largest K (BatchedSAC), compilation not timed")
     ap.add_argument("--device", default="cpu", help="torch device of the agents, e.g. cuda (the seeds table; SB3 stays on CPU)")
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)  # a child of separate_fps: print fps
     args = ap.parse_args()
@@ -116,6 +124,9 @@ def main() -> None:
         return
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
           f"({torch.get_num_threads()} threads), date {date.today()}; {ENV}, {args.steps} timed steps\n")
+    if args.compile:
+        compile_table(args)
+        return
     if not args.seeds_only:
         print("| hidden | otil frames/s | SB3 frames/s | otil / SB3 | env share of otil's loop |")
         print("|---:|---:|---:|---:|---:|")
@@ -133,6 +144,22 @@ def main() -> None:
             fb = batched_fps(h, k, args.seed_steps, args.steps, device=args.device)
             f16 = batched_fps(h, k, args.seed_steps, args.steps, matmul_dtype="bfloat16", device=args.device)
             print(f"| {h} | {k} | {fk:.0f} | {fb:.0f} | {fb / fk:.2f}x | {f16:.0f} | {f16 / fk:.2f}x |", flush=True)
+
+
+def compile_table(args: argparse.Namespace) -> None:
+    """Eager against compiled losses (otil.agents.compiled), same loop and process, interleaved twice."""
+    k = max(args.seeds)
+    print(f"Compiled losses (--compile {args.compile}) against eager, on {args.device}: frames/s (total over K seeds)\n")
+    print("| hidden | agent | eager | compiled | compiled / eager |")
+    print("|---:|---|---:|---:|---:|")
+    for h in args.hidden:
+        for name, fps in (("SAC, K = 1", lambda m: otil_fps(h, args.seed_steps, args.steps, args.device, m)[0]),
+                          (f"BatchedSAC, K = {k}", lambda m: batched_fps(h, k, args.seed_steps, args.steps,
+                                                                          device=args.device, compile_mode=m))):
+            runs = [(m, fps(m)) for m in (None, args.compile, None, args.compile)]  # interleaved
+            e = max(f for m, f in runs if m is None)  # the better of two, each
+            c = max(f for m, f in runs if m is not None)
+            print(f"| {h} | {name} | {e:.0f} | {c:.0f} | {c / e:.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

@@ -47,6 +47,15 @@ def _seeds_flags(parser: argparse.ArgumentParser) -> None:
                         "CPUs with AMX and on GPUs; weights, gradients and Adam stay float32)")
 
 
+def _compile_flag(parser: argparse.ArgumentParser) -> None:
+    """--compile of ``otil rl``, ``otil expert`` and ``otil train`` (:mod:`otil.agents.compiled`)."""
+    # otil.agents.compiled.COMPILE_MODES, spelled out so that the parser needs no torch (a test keeps them equal)
+    parser.add_argument("--compile", choices=["default", "reduce-overhead"], default=None, metavar="MODE",
+                        help="torch.compile the backbone's critic and actor losses (SAC, DDPG, DrQ-v2): 'default', or "
+                        "'reduce-overhead' (adds CUDA graphs, for GPUs). Off by default: on this project's 2-core CPU it "
+                        "measured no faster (docs/benchmarks.md); a failed compilation warns and runs eagerly")
+
+
 def _wandb_flags(parser: argparse.ArgumentParser) -> None:
     """--wandb and its settings (``otil rl``, ``otil train``, ``otil sweep``; :mod:`otil.train.wandb_log`)."""
     parser.add_argument("--wandb", action="store_true",
@@ -114,6 +123,7 @@ def _add_rl(sub: Any) -> None:
     _config_flag(rl)
     _wandb_flags(rl)
     _rl_flags(rl)
+    _compile_flag(rl)
     rl.set_defaults(func=_rl, subparser=rl)
 
 
@@ -134,6 +144,7 @@ def _add_expert(sub: Any) -> None:
     ex.add_argument("--frames", type=int, default=200_000, help="frames per seed (default 200000)")
     ex.add_argument("--out", required=True, help="directory for the runs")
     _rl_flags(ex)
+    _compile_flag(ex)
     ex.add_argument("--demos", type=int, default=0, metavar="N", help="then roll out N demos of the best seed (default 0: none; the paper: 10)")
     ex.add_argument("--demos-out", default=None, help="the demo set's file (default OUT/demos.npz)")
     ex.add_argument("--pixels", action="store_true", help="with --demos: also record the 84x84 frames")
@@ -189,6 +200,7 @@ def _add_train(sub: Any) -> None:
     _seeds_flags(tr)
     _config_flag(tr)
     _wandb_flags(tr)
+    _compile_flag(tr)
     tr.add_argument("--eval-every", type=int, default=10_000, help="frames between evaluations (default 10000)")
     tr.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
     tr.add_argument("--checkpoint-every", type=int, default=50_000, help="frames between checkpoints (default 50000)")
@@ -347,6 +359,9 @@ def _add_sweep(sub: Any) -> None:
     sw.add_argument("--slurm-signal-delay", type=int, default=None, metavar="S",
                     help="submitit: signal a job this many seconds before its time limit to checkpoint and requeue "
                     "(default: submitit's, 90)")
+    sw.add_argument("--slurm-requeues", type=int, default=3, metavar="N",
+                    help="submitit: how many times a job may reach its time limit or be pre-empted and be requeued "
+                    "before it counts as failed (default 3, submitit's): a cell of many --slurm-time's work needs more")
     sw.add_argument("--submitit-cluster", choices=["auto", "slurm", "local"], default="auto",
                     help="submitit: slurm, or local (submitit's local executor, this machine); auto: slurm where "
                     "sbatch exists")

@@ -127,7 +127,7 @@ def _rl_kwargs(args: argparse.Namespace, command: str) -> dict[str, Any]:
     return {"obs": args.obs, "hidden_dim": args.hidden_dim, "seed_frames": args.seed_frames, "agent_overrides": agent,
             "backbone": args.backbone, "env_kwargs": {} if args.action_repeat is None else {"action_repeat": args.action_repeat},
             "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
-            "checkpoint_every": args.checkpoint_every, "device": args.device or "cpu"}
+            "checkpoint_every": args.checkpoint_every, "device": args.device or "cpu", "compile_mode": args.compile}
 
 
 def _seeds(text: str) -> list[int]:
@@ -255,7 +255,7 @@ def _train(args: argparse.Namespace) -> int:
                           checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat, agent_overrides=agent,
                           reward_overrides=reward, backbone=args.backbone, overwrite=args.overwrite,
-                          **_seeds_kwargs(args), **_wandb_kwargs(args))
+                          compile_mode=args.compile, **_seeds_kwargs(args), **_wandb_kwargs(args))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil train --resume {args.out}")
         return 130
@@ -363,7 +363,7 @@ def _sweep(args: argparse.Namespace) -> int:
                   cpus_per_run=args.cpus_per_run, gpus_per_run=args.gpus_per_run, progress=not args.no_progress,
                   batch_seeds=args.batch_seeds, **_wandb_kwargs(args),
                   slurm={"cluster": args.submitit_cluster, "partition": args.slurm_partition, "time_min": args.slurm_time,
-                         "signal_delay_s": args.slurm_signal_delay})
+                         "signal_delay_s": args.slurm_signal_delay, "requeues": args.slurm_requeues})
     if args.resume:
         res = sw.resume(args.resume, **engine)
     else:

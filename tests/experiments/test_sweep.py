@@ -394,19 +394,20 @@ def test_submitit_engine_runs_each_cell_as_a_job_requeued_from_its_checkpoint_at
     pytest.importorskip("submitit")  # the slurm extra is part of make test's install
     out = str(tmp_path / "s")
     # submitit's local executor signals a job (USR2, as SLURM does before a time limit or on pre-emption)
-    # signal_delay_s before its limit: here 10 s into each 60 s job, mid-run (a 9000-frame cell takes 25 s on
-    # CI's machine, start-up included); the job checkpoints its cell and is requeued (again, if the next
-    # attempt is signalled too), and the cell goes on from its checkpoint
-    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=9000, demos=SHIPPED_DEMOS, progress=False,
+    # signal_delay_s before its limit: here 20 s into each 60 s job, mid-run (a 15000-frame cell takes about 40 s
+    # on an idle 2-core machine, start-up included); the job checkpoints its cell and is requeued (again, if the
+    # next attempt is signalled too), and the cell goes on from its checkpoint. On a loaded machine a cell's
+    # start-up alone took 10 s, so an attempt gets little done: hence 20 s and requeues well above submitit's 3
+    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=15000, demos=SHIPPED_DEMOS, progress=False,
                    defaults={**TINY, "checkpoint_every": 1000}, engine="submitit",
-                   slurm={"cluster": "local", "time_min": 1, "signal_delay_s": 50})
+                   slurm={"cluster": "local", "time_min": 1, "signal_delay_s": 40, "requeues": 30})
     assert res["counts"]["done"] == 2, sw.load_manifest(out)
     cells = [os.path.join(out, c["dir"]) for c in sw.load_manifest(out)["cells"].values()]
     for d in cells:
         log = open(os.path.join(d, "log.txt")).read()
         assert "resuming" in log, log  # requeued at least once, from its checkpoint
         frames = [int(r.split(",")[0]) for r in open(os.path.join(d, "train.csv")).read().split()[1:]]
-        assert frames == list(range(1000, 9001, 1000))  # no gap, no duplicate
+        assert frames == list(range(1000, 15001, 1000))  # no gap, no duplicate
     assert any(f.endswith("_submitted.pkl") for f in os.listdir(os.path.join(out, "submitit")))  # the job files
 
 

@@ -297,6 +297,25 @@ class BatchedSAC(_StackedAgents):
         q1, q2 = (self.q1_target, self.q2_target) if target else (self.q1, self.q2)
         return q1(x).squeeze(-1), q2(x).squeeze(-1)
 
+    #: the loss methods ``--compile`` compiles (:mod:`otil.agents.compiled`)
+    COMPILED = ("_critic_loss", "_actor_loss")
+
+    def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
+                     alpha: Tensor) -> tuple[Tensor, Tensor]:
+        """Per seed ``(K,)``: mse(Q_1, y) + mse(Q_2, y) over its batch, y as :meth:`SAC._critic_loss`; and mean Q_1."""
+        with torch.no_grad():
+            na, nlogp = self._sample(next_obs)
+            tq1, tq2 = self._critics(next_obs, na, target=True)
+            target = reward + discount * (torch.min(tq1, tq2) - alpha * nlogp)
+        q1, q2 = self._critics(obs, action)
+        return ((q1 - target).pow(2) + (q2 - target).pow(2)).mean(-1), q1.detach().mean(-1)
+
+    def _actor_loss(self, obs: Tensor, alpha: Tensor) -> tuple[Tensor, Tensor]:
+        """Per seed ``(K,)``: mean(alpha log pi(a|s) - min_i Q_i(s, a)); and log pi ``(K, B)``, detached."""
+        a, logp = self._sample(obs)
+        aq1, aq2 = self._critics(obs, a)
+        return (alpha * logp - torch.min(aq1, aq2)).mean(-1), logp.detach()
+
     def update(self, replays: list[ReplayBuffer], step: int) -> list[dict[str, float]]:
         """One gradient step of every seed (each on a batch of its own replay); per-seed metrics."""
         c = self.config
@@ -305,29 +324,21 @@ class BatchedSAC(_StackedAgents):
             return [{} for _ in range(self.k)]
         obs, action, next_obs, reward, discount = batch
         alpha = self.log_alpha.exp().detach()[:, None]  # (K, 1)
-        with torch.no_grad():
-            na, nlogp = self._sample(next_obs)
-            tq1, tq2 = self._critics(next_obs, na, target=True)
-            target = reward + discount * (torch.min(tq1, tq2) - alpha * nlogp)
-        q1, q2 = self._critics(obs, action)
-        # per seed: mse(q1) + mse(q2), the mean over its batch; summed over seeds (independent gradients)
-        per_seed_critic = ((q1 - target).pow(2) + (q2 - target).pow(2)).mean(-1)
+        per_seed_critic, q = self._critic_loss(obs, action, next_obs, reward, discount, alpha)
         self.critic_opt.zero_grad(set_to_none=True)
-        per_seed_critic.sum().backward()
+        per_seed_critic.sum().backward()  # summed over seeds: each seed's gradient is its own loss's
         self.critic_opt.step()
 
-        a, logp = self._sample(obs)
         for m in (self.q1, self.q2):
             m.requires_grad_(False)
-        aq1, aq2 = self._critics(obs, a)
-        per_seed_actor = (alpha * logp - torch.min(aq1, aq2)).mean(-1)
+        per_seed_actor, logp = self._actor_loss(obs, alpha)
         self.actor_opt.zero_grad(set_to_none=True)
         per_seed_actor.sum().backward()
         self.actor_opt.step()
         for m in (self.q1, self.q2):
             m.requires_grad_(True)
 
-        per_seed_alpha = (self.log_alpha.exp()[:, None] * (-logp.detach() - self.target_entropy)).mean(-1)
+        per_seed_alpha = (self.log_alpha.exp()[:, None] * (-logp - self.target_entropy)).mean(-1)
         self.alpha_opt.zero_grad(set_to_none=True)
         per_seed_alpha.sum().backward()
         self.alpha_opt.step()
@@ -335,8 +346,8 @@ class BatchedSAC(_StackedAgents):
         with torch.no_grad():
             torch._foreach_lerp_(list(self.q1_target.parameters()) + list(self.q2_target.parameters()),
                                  list(self.q1.parameters()) + list(self.q2.parameters()), c.tau)
-        stats = torch.stack([per_seed_critic.detach(), per_seed_actor.detach(), alpha[:, 0], q1.detach().mean(-1),
-                             -logp.detach().mean(-1)]).cpu().tolist()
+        stats = torch.stack([per_seed_critic.detach(), per_seed_actor.detach(), alpha[:, 0], q,
+                             -logp.mean(-1)]).cpu().tolist()
         names = ("critic_loss", "actor_loss", "alpha", "q", "entropy")
         return [{n: stats[i][k] for i, n in enumerate(names)} for k in range(self.k)]
 
@@ -421,6 +432,30 @@ class BatchedDDPG(_StackedAgents):
         a = mu if eval_mode else (mu + self.std(step) * torch.randn_like(mu)).clamp(-1.0, 1.0)
         return a[:, 0].cpu().numpy()
 
+    #: the loss methods ``--compile`` compiles (:mod:`otil.agents.compiled`)
+    COMPILED = ("_critic_loss", "_actor_loss")
+
+    def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
+                     std: Tensor) -> tuple[Tensor, Tensor]:
+        """Per seed ``(K,)``: mse(Q_1, y) + mse(Q_2, y), y as :meth:`DrQv2._critic_loss` (target policy smoothing);
+        and mean Q_1."""
+        c = self.config
+        with torch.no_grad():
+            mu = self._mu(next_obs)
+            noise = (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)
+            tq1, tq2 = self._critics(next_obs, (mu + noise).clamp(-1.0, 1.0), target=True)
+            target = reward + discount * torch.min(tq1, tq2)
+        q1, q2 = self._critics(obs, action)
+        return ((q1 - target).pow(2) + (q2 - target).pow(2)).mean(-1), q1.detach().mean(-1)
+
+    def _actor_loss(self, obs: Tensor, std: Tensor) -> Tensor:
+        """Per seed ``(K,)``: -mean min_i Q_i(s, clip(mu(s) + clip(eps, c))), eps ~ N(0, std^2)."""
+        c = self.config
+        mu = self._mu(obs)
+        a = (mu + (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)).clamp(-1.0, 1.0)
+        aq1, aq2 = self._critics(obs, a)
+        return -torch.min(aq1, aq2).mean(-1)
+
     def update(self, replays: list[Any], step: int) -> list[dict[str, float]]:
         """One gradient step of every seed (each on a batch of its own replay); per-seed metrics."""
         c = self.config
@@ -429,24 +464,16 @@ class BatchedDDPG(_StackedAgents):
             return [{} for _ in range(self.k)]
         obs, action, next_obs, reward, discount = batch
         std = self.std(step)
-        with torch.no_grad():
-            mu = self._mu(next_obs)
-            noise = (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)
-            tq1, tq2 = self._critics(next_obs, (mu + noise).clamp(-1.0, 1.0), target=True)
-            target = reward + discount * torch.min(tq1, tq2)
-        q1, q2 = self._critics(obs, action)
-        per_seed_critic = ((q1 - target).pow(2) + (q2 - target).pow(2)).mean(-1)
+        std_t = torch.tensor(std, device=self.device)  # a tensor, so that a compiled loss does not recompile per value
+        per_seed_critic, q = self._critic_loss(obs, action, next_obs, reward, discount, std_t)
         self.critic_opt.zero_grad(set_to_none=True)
         per_seed_critic.sum().backward()
         self.critic_opt.step()
 
-        mu = self._mu(obs)
-        a = (mu + (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)).clamp(-1.0, 1.0)
         critic = self._critic_modules()
         for m in critic:
             m.requires_grad_(False)
-        aq1, aq2 = self._critics(obs, a)
-        per_seed_actor = -torch.min(aq1, aq2).mean(-1)
+        per_seed_actor = self._actor_loss(obs, std_t)
         self.actor_opt.zero_grad(set_to_none=True)
         per_seed_actor.sum().backward()
         self.actor_opt.step()
@@ -456,6 +483,6 @@ class BatchedDDPG(_StackedAgents):
             live = [p for m in critic for p in m.parameters()]
             targets = [p for m in (self.target_trunk, self.q1_target, self.q2_target) for p in m.parameters()]
             torch._foreach_lerp_(targets, live, c.tau)
-        stats = torch.stack([per_seed_critic.detach(), per_seed_actor.detach(), q1.detach().mean(-1)]).cpu().tolist()
+        stats = torch.stack([per_seed_critic.detach(), per_seed_actor.detach(), q]).cpu().tolist()
         return [{"critic_loss": stats[0][k], "actor_loss": stats[1][k], "q": stats[2][k], "std": std}
                 for k in range(self.k)]

@@ -154,20 +154,40 @@ class DrQv2:
         a = mu + self.std(step) * torch.randn_like(mu)
         return a.clamp(-1.0, 1.0).cpu().numpy()
 
+    #: the loss methods ``--compile`` compiles (:mod:`otil.agents.compiled`)
+    COMPILED = ("_critic_loss", "_actor_loss")
+
+    def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
+                     std: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """mse(Q_1, y) + mse(Q_2, y), y = r + discount min_i Q'_i(h', clip(mu(h') + clip(eps, c)) ), eps ~ N(0, std^2),
+        h = encoder(aug(obs)); and the detached encoding h (the actor's input) and mean Q_1."""
+        c = self.config
+        h = self.encoder(self._augment(obs))
+        with torch.no_grad():
+            next_h = self.encoder(self._augment(next_obs))
+            mu = self.actor(next_h)
+            noise = (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)
+            tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
+            target = reward + discount * torch.min(tq1, tq2)
+        q1, q2 = self.critic(h, action)
+        return F.mse_loss(q1, target) + F.mse_loss(q2, target), h.detach(), q1.mean().detach()
+
+    def _actor_loss(self, h: Tensor, std: Tensor) -> Tensor:
+        """-mean min_i Q_i(h, clip(mu(h) + clip(eps, c))), eps ~ N(0, std^2), on the detached encoding h."""
+        c = self.config
+        mu = self.actor(h)
+        a = (mu + (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)).clamp(-1.0, 1.0)
+        aq1, aq2 = self.critic(h, a)
+        return -torch.min(aq1, aq2).mean()
+
     def update(self, replay: Any, step: int) -> dict[str, float]:
         c = self.config
         if step % c.update_every or len(replay) < c.batch_size or step < self.seed_steps:
             return {}
         b = replay.sample(c.batch_size, self.rng, self.device)
-        obs = self.encoder(self._augment(b.obs))
-        with torch.no_grad():
-            next_h = self.encoder(self._augment(b.next_obs))
-            mu = self.actor(next_h)
-            noise = (torch.randn_like(mu) * self.std(step)).clamp(-c.stddev_clip, c.stddev_clip)
-            tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
-            target = b.reward + b.discount * torch.min(tq1, tq2)
-        q1, q2 = self.critic(obs, b.action.float())
-        critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        std = self.std(step)
+        std_t = torch.tensor(std, device=self.device)  # a tensor, so that a compiled loss does not recompile per value
+        critic_loss, h, q = self._critic_loss(b.obs, b.action.float(), b.next_obs, b.reward, b.discount, std_t)
         for opt in (self.encoder_opt, self.critic_opt):
             if opt is not None:
                 opt.zero_grad(set_to_none=True)
@@ -176,11 +196,7 @@ class DrQv2:
         if self.encoder_opt is not None:
             self.encoder_opt.step()
 
-        h = obs.detach()
-        mu = self.actor(h)
-        a = (mu + (torch.randn_like(mu) * self.std(step)).clamp(-c.stddev_clip, c.stddev_clip)).clamp(-1.0, 1.0)
-        aq1, aq2 = self.critic(h, a)
-        actor_loss = -torch.min(aq1, aq2).mean()
+        actor_loss = self._actor_loss(h, std_t)
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
@@ -188,7 +204,7 @@ class DrQv2:
             for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
                 tp.lerp_(p, c.tau)
         return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()),
-                "q": float(q1.mean().detach()), "std": self.std(step)}
+                "q": float(q), "std": std}
 
     def state_dict(self) -> dict[str, Any]:
         return {"config": asdict(self.config), **{k: getattr(self, k).state_dict() for k in self._parts()},

@@ -135,34 +135,46 @@ class SAC:
             a = self.actor.sample(o)[0]
         return a[0].cpu().numpy()
 
+    #: the loss methods ``--compile`` compiles (:mod:`otil.agents.compiled`)
+    COMPILED = ("_critic_loss", "_actor_loss")
+
+    def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
+                     alpha: Tensor) -> tuple[Tensor, Tensor]:
+        """mse(Q_1, y) + mse(Q_2, y), y = r + discount (min_i Q'_i(s', a') - alpha log pi(a'|s')); and mean Q_1."""
+        with torch.no_grad():
+            na, nlogp = self.actor.sample(next_obs)
+            tq1, tq2 = self.critic_target(next_obs, na)
+            target = reward + discount * (torch.min(tq1, tq2) - alpha * nlogp)
+        q1, q2 = self.critic(obs, action)
+        return F.mse_loss(q1, target) + F.mse_loss(q2, target), q1.mean().detach()
+
+    def _actor_loss(self, obs: Tensor, alpha: Tensor) -> tuple[Tensor, Tensor]:
+        """mean(alpha log pi(a|s) - min_i Q_i(s, a)), a ~ pi(.|s); and log pi (for the temperature's loss)."""
+        a, logp = self.actor.sample(obs)
+        aq1, aq2 = self.critic(obs, a)
+        return (alpha * logp - torch.min(aq1, aq2)).mean(), logp.detach()
+
     def update(self, replay: ReplayBuffer, step: int) -> dict[str, float]:
         """One gradient step of critic, actor and temperature, every ``update_every`` steps."""
         c = self.config
         if step % c.update_every or len(replay) < c.batch_size or step < self.seed_steps:
             return {}
         b = replay.sample(c.batch_size, self.rng, self.device)
-        obs, action, next_obs = b.obs.float(), b.action.float(), b.next_obs.float()
+        obs = b.obs.float()
         alpha = self.log_alpha.exp().detach()
-        with torch.no_grad():
-            na, nlogp = self.actor.sample(next_obs)
-            tq1, tq2 = self.critic_target(next_obs, na)
-            target = b.reward + b.discount * (torch.min(tq1, tq2) - alpha * nlogp)
-        q1, q2 = self.critic(obs, action)
-        critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        critic_loss, q = self._critic_loss(obs, b.action.float(), b.next_obs.float(), b.reward, b.discount, alpha)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
 
-        a, logp = self.actor.sample(obs)
         self.critic.requires_grad_(False)  # the actor step needs no critic weight gradients
-        aq1, aq2 = self.critic(obs, a)
-        actor_loss = (alpha * logp - torch.min(aq1, aq2)).mean()
+        actor_loss, logp = self._actor_loss(obs, alpha)
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
         self.critic.requires_grad_(True)
 
-        alpha_loss = (self.log_alpha.exp() * (-logp.detach() - self.target_entropy)).mean()
+        alpha_loss = (self.log_alpha.exp() * (-logp - self.target_entropy)).mean()
         self.alpha_opt.zero_grad(set_to_none=True)
         alpha_loss.backward()
         self.alpha_opt.step()
@@ -170,7 +182,7 @@ class SAC:
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, c.tau)
         return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": float(alpha),
-                "q": float(q1.mean().detach()), "entropy": float(-logp.mean().detach())}
+                "q": float(q), "entropy": float(-logp.mean().detach())}
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -70,15 +70,19 @@ class CellJob(submitit.helpers.Checkpointable):
 
 
 def executor(folder: str, *, cluster: str, partition: str | None, time_min: int, cpus: float, gpus: float,
-             threads: int, signal_delay_s: int | None = None) -> Any:
+             threads: int, signal_delay_s: int | None = None, requeues: int = 3) -> Any:
     """A submitit executor for the sweep's jobs (``cluster``: auto, slurm or local).
 
     ``signal_delay_s``: how long before the time limit the job is signalled to checkpoint and requeue
-    (submitit's default where None). ``local`` is submitit's :class:`~submitit.LocalExecutor`, which
-    signals its jobs the same way at their time limit.
+    (submitit's default where None). ``requeues``: how many times a job may reach its time limit (or be
+    pre-empted) and be requeued before it counts as failed (submitit's ``max_num_timeout``; default 3, as
+    submitit's): a cell of many time limits' work needs at least that many. ``local`` is submitit's
+    :class:`~submitit.LocalExecutor`, which signals its jobs the same way at their time limit.
     """
+    if requeues < 0:
+        raise ValueError(f"--slurm-requeues must be >= 0, got {requeues}")
     if cluster == "local":
-        ex: Any = submitit.LocalExecutor(folder=folder)
+        ex: Any = submitit.LocalExecutor(folder=folder, max_num_timeout=int(requeues))
         params: dict[str, Any] = {"timeout_min": int(time_min)}
         if signal_delay_s is not None:
             params["signal_delay_s"] = int(signal_delay_s)
@@ -86,7 +90,8 @@ def executor(folder: str, *, cluster: str, partition: str | None, time_min: int,
             params["gpus_per_node"] = int(max(gpus, 1))
         ex.update_parameters(**params)
         return ex
-    ex = submitit.AutoExecutor(folder=folder, cluster=None if cluster == "auto" else cluster)
+    ex = submitit.AutoExecutor(folder=folder, cluster=None if cluster == "auto" else cluster,
+                               slurm_max_num_timeout=int(requeues))
     params = {"timeout_min": int(time_min), "name": "otil-cell", "cpus_per_task": max(int(cpus), threads)}
     if gpus:
         params["gpus_per_node"] = int(max(gpus, 1))
@@ -101,10 +106,10 @@ def executor(folder: str, *, cluster: str, partition: str | None, time_min: int,
 def run_submitit(units: list[Unit], *, folder: str, cluster: str, partition: str | None, time_min: int,
                  cpus: float, gpus: float, threads: int, stopper: Stopper, on_event: Event,
                  tick: Callable[[dict[str, str]], None], env: dict[str, str] | None = None,
-                 signal_delay_s: int | None = None) -> None:
+                 signal_delay_s: int | None = None, requeues: int = 3) -> None:
     """Submit each unit as a job and follow them to their end (see the module doc)."""
     ex = executor(folder, cluster=cluster, partition=partition, time_min=time_min, cpus=cpus, gpus=gpus,
-                  threads=threads, signal_delay_s=signal_delay_s)
+                  threads=threads, signal_delay_s=signal_delay_s, requeues=requeues)
     jobs = {}
     for unit in units:
         jobs[ex.submit(CellJob(), unit, threads, dict(env or {}))] = unit

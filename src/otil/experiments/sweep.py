@@ -81,7 +81,7 @@ def run(
     ``wandb["group"]`` (default: the sweep directory's name); the settings reach the cells through
     ``OTIL_WANDB``, so they are not part of the cells' parameters or ids. ``slurm``: the
     ``submitit`` engine's job settings, ``cluster`` (auto, slurm, local), ``partition``,
-    ``time_min`` and ``signal_delay_s`` (:mod:`otil.experiments.slurm`).
+    ``time_min``, ``signal_delay_s`` and ``requeues`` (:mod:`otil.experiments.slurm`).
 
     Returns the counts per state, the cells' ids by state and the sweep's wall time. Holds the
     sweep's lock throughout: a second process running or planning the same sweep is refused.
@@ -190,7 +190,8 @@ def _run(out: str, *, engine: str, workers: int | None, threads: int | None, add
                 run_submitit(units, folder=os.path.join(out, "submitit"), cluster=slurm.get("cluster", "auto"),
                              partition=slurm.get("partition"), time_min=int(slurm.get("time_min", 24 * 60)),
                              cpus=cpus_per_run, gpus=gpus_per_run, threads=threads, stopper=stopper,
-                             on_event=on_event, tick=bar.tick, env=env, signal_delay_s=slurm.get("signal_delay_s"))
+                             on_event=on_event, tick=bar.tick, env=env, signal_delay_s=slurm.get("signal_delay_s"),
+                             requeues=int(slurm.get("requeues", 3)))
             stopped = stopper.count > 0
     finally:
         bar.close()

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from otil import __version__
+from otil.agents.compiled import check_mode
 from otil.data import load_demos
 from otil.data.demos import DemoError, DemoSet, file_sha256
 from otil.rewards import OVERRIDES, PRESETS, make_rewarder, resolve_config
@@ -34,9 +35,9 @@ from otil.rewards.errors import RewarderInputError
 from otil.train import table2
 from otil.train.loop import LoopConfig, write_summary
 from otil.train.provenance import provenance
-from otil.train.wandb_log import check_settings
 from otil.train.rundir import prepare_new
 from otil.train.scores import normalized_score, random_return
+from otil.train.wandb_log import check_settings
 from otil.train.run import Job, build, group_resume_args, resume_args, run_job, run_seeds, save_agent
 
 METHODS = (*PRESETS, "dac")
@@ -190,6 +191,7 @@ def imitate(
     matmul_dtype: str = "float32",
     seed_dirs: list[str] | None = None,
     wandb: dict[str, Any] | None = None,
+    compile_mode: str | None = None,
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
@@ -209,11 +211,12 @@ def imitate(
     ``out/seed_<s>`` with its own rewarder (:mod:`otil.train.seeds`); ``seed`` is then unused.
     ``seed_dirs``: the seeds' run directories instead (a sweep's cells; no ``out/seeds.json``).
     ``wandb``: log to Weights & Biases too, with these settings (:mod:`otil.train.wandb_log`).
+    ``compile_mode``: ``torch.compile`` the backbone's losses (:mod:`otil.agents.compiled`; None: eager).
     """
     kw = dict(env_id=env_id, demos=demos, method=method, obs=obs, frames=frames, eval_every=eval_every,
               eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every, video=video,
               action_repeat=action_repeat, env_kwargs=env_kwargs, agent_overrides=agent_overrides,
-              reward_overrides=reward_overrides, backbone=backbone, wandb=wandb)
+              reward_overrides=reward_overrides, backbone=backbone, wandb=wandb, compile_mode=compile_mode)
     if seeds is not None:
         from otil.train.seeds import seed_dir
 
@@ -231,9 +234,10 @@ def imitate_job(
     eval_episodes: int, device: str, checkpoint_every: int, video: bool, action_repeat: int | None,
     env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None,
     reward_overrides: dict[str, Any] | None, backbone: str | None, wandb: dict[str, Any] | None = None,
+    compile_mode: str | None = None,
 ) -> Job:
     """The :class:`~otil.train.run.Job` of one ``otil train`` run (see :func:`imitate`), everything checked."""
-    wandb = check_settings(wandb)
+    wandb, compile_mode = check_settings(wandb), check_mode(compile_mode)
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     if method == "dac":
@@ -260,7 +264,8 @@ def imitate_job(
             "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "video": video, "action_repeat": action_repeat,
             "env_kwargs": dict(env_kwargs), "agent_overrides": dict(agent_overrides or {}),
-            "reward_overrides": dict(reward_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {})}
+            "reward_overrides": dict(reward_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {}),
+            **({"compile_mode": compile_mode} if compile_mode else {})}
     rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
     identity = demo_identity(demos, demo_set)
     config_path = os.path.join(out, "config.json")
@@ -299,7 +304,8 @@ def imitate_job(
         return summary
 
     return Job(out=out, env=env, eval_env=eval_env, agent=agent, replay=replay, loop=loop, backbone=name,
-               start=start, finish=finish, reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), wandb=wandb)
+               start=start, finish=finish, reward_fn=LoopRewarder(rewarder=rewarder, agent=agent), wandb=wandb,
+               compile_mode=compile_mode)
 
 
 def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None

@@ -14,6 +14,7 @@ import torch
 
 from otil import __version__
 from otil.agents import DQN, SAC, DQNConfig, DrQv2, DrQv2Config, SACConfig
+from otil.agents.compiled import check_mode, compile_losses
 from otil.data import PixelReplayBuffer, ReplayBuffer
 from otil.device import check_device
 from otil.envs import make
@@ -125,12 +126,15 @@ class Job:
     reward_fn: Any = None
     wandb: dict[str, Any] | None = None
     """W&B settings (:mod:`otil.train.wandb_log`); None: off"""
+    compile_mode: str | None = None
+    """``torch.compile`` the agent's losses in this mode (:mod:`otil.agents.compiled`); None: eager"""
 
 
 def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
     """Train one run in its directory, held by this process for the whole run."""
     with claim(job.out):
         job.start(resume, overwrite)
+        compile_losses(job.agent, mode=job.compile_mode)
         with wandb_run(job.out, job.wandb):
             summary = train(env=job.env, eval_env=job.eval_env, agent=job.agent, replay=job.replay, config=job.loop,
                             out=job.out, reward_fn=job.reward_fn, progress=progress, resume=resume,
@@ -178,6 +182,7 @@ def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrit
                                           seeds=seeds, config=a0.config, action_repeat=int(getattr(env, "action_repeat", 1)),
                                           device=str(a0.device), matmul_dtype=matmul_dtype)
         agent.load_agents([j.agent for j in jobs])
+        compile_losses(agent, mode=jobs[0].compile_mode)
         np.random.seed(seeds[0])
         torch.manual_seed(seeds[0])
         runs = [SeedRun(out=j.out, env=j.env, eval_env=j.eval_env, replay=j.replay, reward_fn=j.reward_fn,
@@ -217,6 +222,7 @@ def rl(
     seeds: list[int] | None = None,
     matmul_dtype: str = "float32",
     wandb: dict[str, Any] | None = None,
+    compile_mode: str | None = None,
 ) -> dict[str, Any]:
     """RL on the environment's true reward (how experts are made, Section 4.1).
 
@@ -227,11 +233,13 @@ def rl(
     from states) in this process as one batched computation, each a run of its own under
     ``out/seed_<s>`` (:mod:`otil.train.seeds`; ``matmul_dtype="bfloat16"`` for the hidden layers'
     products; SAC and DDPG); ``seed`` is then unused. ``wandb``: log to Weights & Biases too, with these settings
-    (:mod:`otil.train.wandb_log`: project, group, name, ...; ``{}`` is off).
+    (:mod:`otil.train.wandb_log`: project, group, name, ...; ``{}`` is off). ``compile_mode``: ``torch.compile``
+    the backbone's losses (``"default"``, or ``"reduce-overhead"`` for CUDA graphs; :mod:`otil.agents.compiled`).
     """
     kw = dict(env_id=env_id, obs=obs, frames=frames, hidden_dim=hidden_dim, seed_frames=seed_frames,
               eval_every=eval_every, eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every,
-              env_kwargs=env_kwargs, agent_overrides=agent_overrides, backbone=backbone, wandb=wandb)
+              env_kwargs=env_kwargs, agent_overrides=agent_overrides, backbone=backbone, wandb=wandb,
+              compile_mode=compile_mode)
     if seeds is not None:
         from otil.train.seeds import seed_dir
 
@@ -243,9 +251,9 @@ def rl(
 def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hidden_dim: int | None,
            seed_frames: int | None, eval_every: int, eval_episodes: int, device: str, checkpoint_every: int,
            env_kwargs: dict[str, Any] | None, agent_overrides: dict[str, Any] | None, backbone: str | None,
-           wandb: dict[str, Any] | None = None) -> Job:
+           wandb: dict[str, Any] | None = None, compile_mode: str | None = None) -> Job:
     """The :class:`Job` of one ``otil rl`` run (see :func:`rl`)."""
-    wandb = check_settings(wandb)
+    wandb, compile_mode = check_settings(wandb), check_mode(compile_mode)
     np.random.seed(seed)
     torch.manual_seed(seed)
     env, eval_env, agent, replay, name, config = build(env_id=env_id, obs=obs, frames=frames, seed=seed,
@@ -257,7 +265,8 @@ def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hi
     args = {"env_id": env_id, "obs": obs, "frames": frames, "seed": seed, "hidden_dim": hidden_dim,
             "seed_frames": seed_frames, "eval_every": eval_every, "eval_episodes": eval_episodes, "device": device,
             "checkpoint_every": checkpoint_every, "env_kwargs": dict(env_kwargs or {}),
-            "agent_overrides": dict(agent_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {})}
+            "agent_overrides": dict(agent_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {}),
+            **({"compile_mode": compile_mode} if compile_mode else {})}
 
     def start(resume: bool, overwrite: bool) -> None:
         if not resume:
@@ -274,7 +283,7 @@ def rl_job(*, env_id: str, out: str, obs: str | None, frames: int, seed: int, hi
         return summary
 
     return Job(out=out, env=env, eval_env=eval_env, agent=agent, replay=replay, loop=loop, backbone=name,
-               start=start, finish=finish, wandb=wandb)
+               start=start, finish=finish, wandb=wandb, compile_mode=compile_mode)
 
 
 def save_agent(agent: Any, out: str, summary: dict[str, Any]) -> None:
