@@ -411,6 +411,42 @@ def test_submitit_engine_runs_each_cell_as_a_job_requeued_from_its_checkpoint_at
     assert any(f.endswith("_submitted.pkl") for f in os.listdir(os.path.join(out, "submitit")))  # the job files
 
 
+def test_submitit_engine_records_a_failing_cell_and_a_ctrl_c_stops_and_resumes_as_the_local_engine(tmp_path):
+    pytest.importorskip("submitit")
+    out = str(tmp_path / "s")
+    slurm = {"cluster": "local", "time_min": 30}
+    # as test_a_failing_cell_is_recorded_and_the_others_finish: agent.bogus passes planning and fails in its job
+    bad = {"env_id": ENV, "frames": 1000, "agent_overrides": {"bogus": 1}}
+    _, (bad_id, good_id) = sw.plan(out, [(bad, "bad", "grid"), ({"env_id": ENV, "frames": 6000}, "good", "grid")],
+                                   defaults=TINY)
+    driver = subprocess.Popen([sys.executable, "-c", "from otil.experiments import sweep as sw\n"
+                               f"sw.run({out!r}, engine='submitit', progress=False, slurm={slurm!r})"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def bad_failed_and_good_past_a_checkpoint():
+        m = sw.load_manifest(out)
+        return (m["cells"][bad_id]["state"] == "failed"
+                and os.path.exists(os.path.join(out, m["cells"][good_id]["dir"], "checkpoint.pt")))
+
+    try:
+        _wait(bad_failed_and_good_past_a_checkpoint)
+        driver.send_signal(signal.SIGINT)  # Ctrl-C: the running job's cell checkpoints and stops
+        text = driver.communicate(timeout=180)[0]
+    finally:
+        driver.kill()
+    m = sw.load_manifest(out)
+    assert m["cells"][bad_id]["state"] == "failed" and "bogus" in m["cells"][bad_id]["error"], text
+    good = m["cells"][good_id]
+    assert good["state"] == "interrupted", text
+    assert 0 < json.load(open(os.path.join(out, good["dir"], "summary.json")))["frames"] < 6000
+    res = sw.resume(out, progress=False, engine="submitit", slurm=slurm)  # both are tried again
+    m = sw.load_manifest(out)
+    assert res["counts"] == {**res["counts"], "done": 1, "failed": 1} and m["cells"][bad_id]["attempts"] == 2
+    assert "resuming" in open(os.path.join(out, good["dir"], "log.txt")).read()
+    frames = [int(r.split(",")[0]) for r in open(os.path.join(out, good["dir"], "train.csv")).read().split()[1:]]
+    assert frames == list(range(1000, 6001, 1000))  # no gap, no duplicate
+
+
 def test_a_sweeps_report_prints_the_command_that_plans_the_same_cells(cost_sweep, tmp_path, capsys):
     import shlex
 
