@@ -39,17 +39,22 @@ def check_mode(mode: str | None) -> str | None:
 
 
 class Compiled:
-    """``fn`` compiled with ``torch.compile(mode=mode)`` at its first call; eager from then on if that fails."""
+    """``fn`` compiled with ``torch.compile(mode=mode)`` at its first call; eager from then on if that fails.
 
-    def __init__(self, fn: Callable[..., Any], *, name: str, mode: str) -> None:
-        self.eager, self.name, self.mode = fn, name, check_mode(mode)
+    ``starts_step``: ``fn`` is the first compiled call of each update, so with CUDA graphs it marks a new
+    step (the outputs of the update before may then be overwritten; those of this update stay valid
+    until the next one).
+    """
+
+    def __init__(self, fn: Callable[..., Any], *, name: str, mode: str, starts_step: bool = False) -> None:
+        self.eager, self.name, self.mode, self.starts_step = fn, name, check_mode(mode), starts_step
         self.fn: Callable[..., Any] = torch.compile(fn, mode=None if mode == "default" else mode, dynamic=False)
         self.fallback_reason: str | None = None
 
     def __call__(self, *args: Any) -> Any:
         if self.fallback_reason is not None:
             return self.eager(*args)
-        if self.mode == "reduce-overhead":  # a new training step: earlier CUDA-graph outputs are done with
+        if self.mode == "reduce-overhead" and self.starts_step:
             torch.compiler.cudagraph_mark_step_begin()
         try:
             return self.fn(*args)
@@ -62,7 +67,8 @@ class Compiled:
 
 
 def compile_losses(agent: Any, *, mode: str | None) -> Any:
-    """Replace ``agent``'s loss methods (its class's ``COMPILED`` names) with :class:`Compiled` ones; returns it.
+    """Replace ``agent``'s loss methods (its class's ``COMPILED`` names, in the order an update calls them)
+    with :class:`Compiled` ones; returns it.
 
     ``mode`` None leaves the agent as it is. An agent without ``COMPILED`` (DQN) is refused by name.
     """
@@ -71,6 +77,6 @@ def compile_losses(agent: Any, *, mode: str | None) -> Any:
     names = getattr(type(agent), "COMPILED", ())
     if not names:
         raise ValueError(f"--compile covers the SAC, DDPG and DrQ-v2 losses; {type(agent).__name__} has none to compile")
-    for n in names:
-        setattr(agent, n, Compiled(getattr(agent, n), name=f"{type(agent).__name__}.{n}", mode=mode))
+    for i, n in enumerate(names):
+        setattr(agent, n, Compiled(getattr(agent, n), name=f"{type(agent).__name__}.{n}", mode=mode, starts_step=i == 0))
     return agent
