@@ -265,7 +265,7 @@ def test_stop_mid_sweep_then_resume_skips_finished_and_resumes_interrupted(tmp_p
 
     _wait(one_done_and_one_past_a_checkpoint)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
-    text = proc.communicate(timeout=120)[0]
+    text = proc.communicate(timeout=600)[0]  # generous, as _wait: a loaded CI run took over 120 s to stop
     assert proc.returncode == 130, text
     assert "continue with: otil sweep --resume" in text
     m = sw.load_manifest(out)
@@ -332,7 +332,7 @@ def test_ray_engine_on_a_real_local_instance_stops_and_resumes(tmp_path):
     _wait(lambda: os.path.exists(os.path.join(out, sw.MANIFEST)) and any(
         os.path.exists(os.path.join(out, c["dir"], "checkpoint.pt")) for c in sw.load_manifest(out)["cells"].values()))
     proc.send_signal(signal.SIGINT)  # Ctrl-C: running Ray tasks checkpoint and stop, pending ones never start
-    text = proc.communicate(timeout=120)[0]
+    text = proc.communicate(timeout=600)[0]  # generous, as _wait: a loaded CI run took over 120 s to stop
     assert proc.returncode == 130, text
     m = sw.load_manifest(out)
     assert "interrupted" in states(m).values(), text
@@ -369,7 +369,7 @@ def test_a_batched_sweep_stops_and_resumes_each_seed_as_its_own_cell(tmp_path):
     _wait(lambda: os.path.exists(os.path.join(out, sw.MANIFEST)) and any(
         os.path.exists(os.path.join(out, c["dir"], "checkpoint.pt")) for c in sw.load_manifest(out)["cells"].values()))
     proc.send_signal(signal.SIGINT)
-    text = proc.communicate(timeout=120)[0]
+    text = proc.communicate(timeout=600)[0]  # generous, as _wait: a loaded CI run took over 120 s to stop
     assert proc.returncode == 130, text
     assert "3 cell(s) to run in 1 process(es), seeds batched" in text
     m = sw.load_manifest(out)
@@ -390,24 +390,60 @@ def test_a_batched_sweep_stops_and_resumes_each_seed_as_its_own_cell(tmp_path):
     assert all(c["attempts"] == 2 and c["final_return"] is not None for c in m["cells"].values())
 
 
+def _pids_running(*parts: str) -> list[int]:
+    """Processes whose command line holds every one of ``parts``, read from /proc."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, ValueError):
+            continue
+        if entry.isdigit() and all(p in cmd for p in parts):
+            pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the job processes in /proc")
 def test_submitit_engine_runs_each_cell_as_a_job_requeued_from_its_checkpoint_at_its_time_limit(tmp_path):
+    import threading
+
     pytest.importorskip("submitit")  # the slurm extra is part of make test's install
     out = str(tmp_path / "s")
-    # submitit's local executor signals a job (USR2, as SLURM does before a time limit or on pre-emption)
-    # signal_delay_s before its limit: here 20 s into each 60 s job, mid-run (a 15000-frame cell takes about 40 s
-    # on an idle 2-core machine, start-up included); the job checkpoints its cell and is requeued (again, if the
-    # next attempt is signalled too), and the cell goes on from its checkpoint. On a loaded machine a cell's
-    # start-up alone took 10 s, so an attempt gets little done: hence 20 s and requeues well above submitit's 3
-    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=15000, demos=SHIPPED_DEMOS, progress=False,
+    folder = os.path.join(out, "submitit")
+    # SLURM signals a job (USR2) before its time limit or on pre-emption. Here the test sends that signal to
+    # both jobs once both cells have a checkpoint (a file event, not a clock: a loaded machine once spent a
+    # whole 10 s attempt starting a cell, and submitit's local executor restarts a job at most 6 times);
+    # each job checkpoints its cell and is requeued, and the cell goes on from its checkpoint
+    signalled: list[int] = []
+
+    def signal_both_jobs_once_both_cells_checkpointed() -> None:
+        deadline = time.time() + 600
+        while time.time() < deadline:
+            cells = os.path.join(out, sw.CELLS)
+            dirs = [os.path.join(cells, d) for d in os.listdir(cells)] if os.path.isdir(cells) else []
+            jobs = _pids_running("submitit.core._submit", folder)
+            if len(dirs) == 2 and len(jobs) == 2 and all(os.path.exists(os.path.join(d, "checkpoint.pt")) for d in dirs):
+                for pid in jobs:
+                    os.kill(pid, signal.SIGUSR2)
+                signalled.extend(jobs)
+                return
+            time.sleep(0.2)
+
+    watcher = threading.Thread(target=signal_both_jobs_once_both_cells_checkpointed, daemon=True)
+    watcher.start()
+    res = sw.sweep(out, grid=[f"env={ENV}", "seed=0-1"], frames=9000, demos=SHIPPED_DEMOS, progress=False,
                    defaults={**TINY, "checkpoint_every": 1000}, engine="submitit",
-                   slurm={"cluster": "local", "time_min": 1, "signal_delay_s": 40, "requeues": 30})
+                   slurm={"cluster": "local", "time_min": 60})
+    watcher.join(timeout=10)
+    assert len(signalled) == 2, "the jobs were never signalled"
     assert res["counts"]["done"] == 2, sw.load_manifest(out)
     cells = [os.path.join(out, c["dir"]) for c in sw.load_manifest(out)["cells"].values()]
     for d in cells:
         log = open(os.path.join(d, "log.txt")).read()
         assert "resuming" in log, log  # requeued at least once, from its checkpoint
         frames = [int(r.split(",")[0]) for r in open(os.path.join(d, "train.csv")).read().split()[1:]]
-        assert frames == list(range(1000, 15001, 1000))  # no gap, no duplicate
+        assert frames == list(range(1000, 9001, 1000))  # no gap, no duplicate
     assert any(f.endswith("_submitted.pkl") for f in os.listdir(os.path.join(out, "submitit")))  # the job files
 
 
