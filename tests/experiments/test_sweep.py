@@ -296,8 +296,8 @@ def test_stop_mid_sweep_then_resume_skips_finished_and_resumes_interrupted(tmp_p
     assert frames == sorted(set(frames)) and frames[-1] == 3000  # one row per episode: no gap, no duplicate
 
 
-def _cell_pids(tmp_path) -> list[int]:
-    """Processes running a sweep cell of this test (their command line names tmp_path), read from /proc."""
+def _pids_running(*parts: str) -> list[int]:
+    """Processes whose command line holds every one of ``parts``, read from /proc."""
     pids = []
     for entry in os.listdir("/proc"):
         try:
@@ -305,9 +305,14 @@ def _cell_pids(tmp_path) -> list[int]:
                 cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
         except (OSError, ValueError):
             continue
-        if entry.isdigit() and "otil.experiments.cell" in cmd and str(tmp_path) in cmd:
+        if entry.isdigit() and all(p in cmd for p in parts):
             pids.append(int(entry))
     return pids
+
+
+def _cell_pids(tmp_path) -> list[int]:
+    """Processes running a sweep cell of this test (their command line names tmp_path), read from /proc."""
+    return _pids_running("otil.experiments.cell", str(tmp_path))
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads worker processes from /proc")
@@ -388,20 +393,6 @@ def test_a_batched_sweep_stops_and_resumes_each_seed_as_its_own_cell(tmp_path):
         frames = [int(r.split(",")[0]) for r in open(os.path.join(run_dir, "train.csv")).read().split()[1:]]
         assert frames == [1000, 2000, 3000]  # one row per episode: no gap, no duplicate
     assert all(c["attempts"] == 2 and c["final_return"] is not None for c in m["cells"].values())
-
-
-def _pids_running(*parts: str) -> list[int]:
-    """Processes whose command line holds every one of ``parts``, read from /proc."""
-    pids = []
-    for entry in os.listdir("/proc"):
-        try:
-            with open(f"/proc/{entry}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
-        except (OSError, ValueError):
-            continue
-        if entry.isdigit() and all(p in cmd for p in parts):
-            pids.append(int(entry))
-    return pids
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the job processes in /proc")
