@@ -90,3 +90,20 @@ def test_config_is_refused_with_resume_and_across_commands(tmp_path, capsys):
     assert "that config.json is of 'otil rl', not 'otil train'" in capsys.readouterr().err
     assert main(["rl", "--resume", run, "--config", os.path.join(run, "config.json")]) == 2
     assert "--config starts a run; --resume continues one" in capsys.readouterr().err
+
+
+def test_a_pixel_runs_frame_size_and_action_repeat_come_back_as_flags():
+    """--frame-size is stored as env_kwargs['size'] (and the action repeat beside it): a config.json of a
+    CPU-sized pixel run replays both, for otil rl and otil train (configs as otil 0.1 writes them)."""
+    from otil.cli_config import run_config_flags
+
+    rl_args = {"env_id": ENV, "obs": "pixels", "frames": 100000, "seed": 0, "hidden_dim": 256,
+               "env_kwargs": {"action_repeat": 8, "size": 64}, "agent_overrides": {"encoder_channels": 16}}
+    flags = run_config_flags({"command": "rl", "args": rl_args}, "rl", {})
+    assert (flags["frame_size"], flags["action_repeat"], flags["obs"]) == (64, 8, "pixels")
+    assert flags["agent"] == ["encoder_channels=16"]
+    train_args = {"env_id": ENV, "demos": "d.npz", "method": "otil", "obs": "pixels", "frames": 100000, "seed": 0,
+                  "action_repeat": 8, "env_kwargs": {"size": 64, "action_repeat": 8}, "agent_overrides": {},
+                  "reward_overrides": {}}
+    flags = run_config_flags({"command": "train", "args": train_args}, "train", {})
+    assert (flags["frame_size"], flags["action_repeat"]) == (64, 8)

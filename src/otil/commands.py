@@ -132,11 +132,10 @@ def _rl_kwargs(args: argparse.Namespace, command: str) -> dict[str, Any]:
 
 def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """The environment options of ``--action-repeat`` and ``--frame-size`` (DMC only: Atari frames are 84 x 84)."""
-    kw = {k: v for k, v in (("action_repeat", args.action_repeat), ("size", args.frame_size)) if v is not None}
-    if "size" in kw and not str(args.env).startswith("dmc:"):
-        raise ValueError(f"--frame-size sets the side of DMC frames; {args.env} is not a DMC task (Atari frames are "
-                         "84 x 84, the paper's preprocessing)")
-    return kw
+    from otil.envs import check_frame_size
+
+    check_frame_size(args.env, args.frame_size)  # before demos load and agents build, not at the first env
+    return {k: v for k, v in (("action_repeat", args.action_repeat), ("size", args.frame_size)) if v is not None}
 
 
 def _seeds(text: str) -> list[int]:

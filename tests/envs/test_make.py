@@ -139,3 +139,11 @@ def test_pixels_for_an_env_that_cannot_render_here():
         pass
     with pytest.raises(EnvError, match="cannot render"):
         make("gym:CartPole-v1", obs="pixels")
+
+
+def test_a_frame_size_is_refused_outside_dmc_with_an_env_error():
+    """Atari frames are 84 x 84 (the paper's preprocessing) and gym tasks have none: ``size`` is refused by name,
+    not passed on to fail as a TypeError inside ALE or gymnasium."""
+    for env_id in ("atari:Pong", "gym:Pendulum-v1"):
+        with pytest.raises(EnvError, match="is not a DMC task"):
+            make(env_id, size=64)

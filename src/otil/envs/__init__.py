@@ -25,6 +25,13 @@ PREFIXES = ("dmc", "atari", "gym")
 OBS_KINDS = ("states", "pixels")
 
 
+def check_frame_size(env_id: str, size: int | None) -> None:
+    """Refuse a frame side (``size``) for anything but a DMC task: Atari frames are 84 x 84 (the paper's preprocessing)."""
+    if size is not None and not str(env_id).startswith("dmc:"):
+        raise EnvError(f"--frame-size sets the side of DMC frames; {env_id} is not a DMC task (Atari frames are "
+                       "84 x 84, the paper's preprocessing)")
+
+
 def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.Env:
     """Build ``env_id`` (``dmc:<domain>_<task>``, ``atari:<Game>``, ``gym:<id>``).
 
@@ -47,6 +54,7 @@ def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.E
     if obs not in OBS_KINDS:
         raise EnvError(f"obs must be one of {', '.join(OBS_KINDS)}, got {obs!r}")
     prefix, name = env_id.split(":", 1)
+    check_frame_size(env_id, kw.get("size"))
     if prefix == "dmc":
         from otil.envs.dmc import DMCEnv
         return DMCEnv(name=name, obs=obs, seed=seed, **kw)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from otil.data.demos import DemoError, check_new_demo_file
-from otil.envs import make
+from otil.envs import check_frame_size, make
 from otil.train.run import load_run, resume_rl, rl, run_args, run_env_kwargs
 from otil.train.scores import random_return
 
@@ -119,9 +119,8 @@ def make_demos(*, expert: str, out: str, num_demos: int = 10, seed: int = 1000, 
     kind = cfg.get("obs") or cfg["args"].get("obs") or "states"
     atari = env_id.startswith("atari:")
     env_kwargs = run_env_kwargs(cfg["args"])
+    check_frame_size(env_id, frame_size)
     if frame_size is not None:
-        if not env_id.startswith("dmc:"):
-            raise DemoError(f"--frame-size sets the side of DMC frames; {env_id} is not a DMC task")
         if kind == "pixels" and frame_size != env_kwargs.get("size", 84):
             raise DemoError(f"{expert} is a pixel expert trained on {env_kwargs.get('size', 84)}-pixel frames; its "
                             f"policy cannot act on {frame_size}-pixel ones (drop --frame-size)")
