@@ -25,14 +25,18 @@ setup: $(BIN)/otil
 quickstart: setup
 	$(BIN)/otil quickstart
 
+# the suite in parallel, one process per core (at most 4): pytest-xdist; a module's tests stay in one
+# process (--dist loadscope) so that its shared fixtures (reference runs) are made once
+PYTEST_PARALLEL ?= -n auto --maxprocesses 4 --dist loadscope
+
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 docs: setup
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 test-all: setup
-	$(BIN)/python -m pytest -m "slow or not slow"
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "slow or not slow"
 
 bench: setup
 	$(BIN)/python benchmarks/rewarder.py

@@ -2,6 +2,11 @@ import os
 
 # Ray would otherwise report usage over the network from the tests that start a local instance
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # make test runs one pytest process per core: each (and the runs it starts) takes one thread, or the
+    # processes' OpenMP pools oversubscribe the cores and the suite runs slower than one process did
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
 import numpy as np
 import pytest

@@ -127,10 +127,12 @@ def test_report_draws_curves_and_a_table(tmp_path, capsys):
 
 
 def test_otil_from_pixels_uses_the_target_encoder(tmp_path):
-    # action repeat 8 (125-step episodes) keeps the rendering short; the demos (repeat 2) are subsampled to match
+    # action repeat 8 (125-step episodes) keeps the rendering short; the demos (repeat 2) are subsampled to match;
+    # 8-channel convolutions keep the encoder's updates short (the width does not change what is checked)
     s = imitate(out=str(tmp_path), method="otil", obs="pixels", env_id=ENV, demos=SHIPPED_DEMOS, frames=2000,
                 eval_every=2000, eval_episodes=1, progress=False, action_repeat=8,
-                agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 32}, reward_overrides={"num_demos": 2})
+                agent_overrides={"hidden_dim": 32, "seed_frames": 1000, "batch_size": 32, "encoder_channels": 8},
+                reward_overrides={"num_demos": 2})
     cfg = json.load(open(tmp_path / "config.json"))
     assert cfg["agent"] == "drqv2" and cfg["rewarder"]["preprocessor"] == "target_encoder"
     assert cfg["rewarder"]["top_k"] == 1 and cfg["rewarder"]["scale"] == 200.0

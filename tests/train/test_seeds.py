@@ -102,7 +102,7 @@ def test_bad_groups_are_refused_with_what_to_do(tmp_path):
         rl(out=str(tmp_path / "g"), frames=1000, seeds=[0, 1], **KW)
 
 
-ARGS = ["--env", "dmc:cartpole_swingup", "--frames", "6000", "--hidden-dim", "32", "--seed-frames", "1000",
+ARGS = ["--env", "dmc:cartpole_swingup", "--frames", "4000", "--hidden-dim", "32", "--seed-frames", "1000",
         "--eval-every", "2000", "--eval-episodes", "1", "--checkpoint-every", "1000", "--seeds", "0,1", "--no-progress"]
 
 
@@ -123,7 +123,7 @@ def test_a_group_stopped_by_sigterm_resumes_with_every_seeds_frame_sequence(tmp_
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=300) == 130
     steps = {ckpt.load(os.path.join(run, f"seed_{s}", ckpt.CHECKPOINT))["counters"]["step"] for s in (0, 1)}
-    assert len(steps) == 1 and 0 < (step := steps.pop()) < 3000  # both seeds saved at the same step, before the end
+    assert len(steps) == 1 and 0 < (step := steps.pop()) < 2000  # both seeds saved at the same step, before the end
     for s in (0, 1):  # ... the step it stopped at: nothing trained after the stop is lost
         summary = json.load(open(os.path.join(run, f"seed_{s}", "summary.json")))
         assert summary["interrupted"] and summary["frames"] == 2 * step
