@@ -356,3 +356,19 @@ def test_the_runs_own_rewarder_ranks_the_expert_above_its_first_random_episode(t
     assert random_return == pytest.approx(float(rows[0]["imitation_return"]), rel=1e-4, abs=1e-4)  # the run's own
     expert_return = float(rewarder(demos.observations[0][1:]).sum())
     assert expert_return > random_return + 0.25 * abs(random_return), (expert_return, random_return)
+
+
+def test_a_run_shorter_than_the_target_encoders_sync_period_is_warned():
+    """ROT's period (10,000 agent steps) is longer than a CPU-sized pixel run (12,500 steps at 100k frames and
+    repeat 8 syncs once, at 80k): a run that would never sync is told, with a period that fits."""
+    import warnings
+
+    from otil.train.imitate import warn_if_never_synced
+
+    with pytest.warns(UserWarning, match=r"syncs every 10000 agent steps, and this run has 250.*--sync-steps 25"):
+        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 10_000}, 250)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 10_000}, 12_500)  # syncs once
+        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 0}, 250)  # every P episodes
+        warn_if_never_synced({"preprocessor": "agent_standardize", "sync_steps": 10_000}, 250)
