@@ -358,17 +358,20 @@ def test_the_runs_own_rewarder_ranks_the_expert_above_its_first_random_episode(t
     assert expert_return > random_return + 0.25 * abs(random_return), (expert_return, random_return)
 
 
-def test_a_run_shorter_than_the_target_encoders_sync_period_is_warned():
-    """ROT's period (10,000 agent steps) is longer than a CPU-sized pixel run (12,500 steps at 100k frames and
-    repeat 8 syncs once, at 80k): a run that would never sync is told, with a period that fits."""
+def test_a_run_that_syncs_its_target_encoder_late_is_warned():
+    """ROT's period (10,000 agent steps) is long for a CPU-sized pixel run (12,500 steps at 100k frames and
+    repeat 8: one sync, at 80%): a run whose first sync comes after a fifth of it is told, with a period that fits."""
     import warnings
 
-    from otil.train.imitate import warn_if_never_synced
+    from otil.train.imitate import warn_if_rarely_synced
 
-    with pytest.warns(UserWarning, match=r"syncs every 10000 agent steps, and this run has 250.*--sync-steps 25"):
-        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 10_000}, 250)
+    enc = {"preprocessor": "target_encoder", "sync_steps": 10_000}
+    with pytest.warns(UserWarning, match=r"syncs every 10000 agent steps, and this run has 250.*the whole run.*--sync-steps 25"):
+        warn_if_rarely_synced(enc, 250)
+    with pytest.warns(UserWarning, match=r"for the first 80% of the run; .*--sync-steps 1250"):
+        warn_if_rarely_synced(enc, 12_500)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 10_000}, 12_500)  # syncs once
-        warn_if_never_synced({"preprocessor": "target_encoder", "sync_steps": 0}, 250)  # every P episodes
-        warn_if_never_synced({"preprocessor": "agent_standardize", "sync_steps": 10_000}, 250)
+        warn_if_rarely_synced(enc, 50_000)  # first sync at a fifth of the run
+        warn_if_rarely_synced({"preprocessor": "target_encoder", "sync_steps": 0}, 250)  # every P episodes
+        warn_if_rarely_synced({"preprocessor": "agent_standardize", "sync_steps": 10_000}, 250)

@@ -54,17 +54,19 @@ def check_dac_overrides(overrides: dict[str, Any]) -> None:
             f"they apply to {', '.join(PRESETS)}); dac takes {', '.join(DAC_KEYS)} (--dac KEY=VALUE)")
 
 
-def warn_if_never_synced(rconf: dict[str, Any], agent_steps: int) -> None:
+def warn_if_rarely_synced(rconf: dict[str, Any], agent_steps: int) -> None:
     """A target encoder synced every ``sync_steps`` agent steps is the agent's initial (random) encoder until
-    the first sync: warn when the run has fewer agent steps than that, since its reward then never sees a
-    trained encoder (measured: an OTIL run from 64-pixel cartpole frames whose random-encoder reward ranked
-    episodes at Spearman -0.42 against the true return; docs/benchmarks.md)."""
+    the first sync: warn when that is more than a fifth of the run, since the reward then comes from an
+    untrained encoder for that long (measured: an OTIL run from 64-pixel cartpole frames, first sync at 80% of
+    the run, whose random-encoder reward ranked episodes at Spearman -0.42 against the true return;
+    docs/benchmarks.md)."""
     sync = int(rconf.get("sync_steps") or 0)
-    if rconf.get("preprocessor") == "target_encoder" and sync > agent_steps:
+    if rconf.get("preprocessor") == "target_encoder" and sync > agent_steps / 5:
         import warnings
 
+        share = "the whole run" if sync > agent_steps else f"the first {sync / agent_steps:.0%} of the run"
         warnings.warn(f"the target encoder syncs every {sync} agent steps, and this run has {agent_steps}: its "
-                      "reward would use the initial, untrained encoder for the whole run; pass a shorter period, "
+                      f"reward uses the initial, untrained encoder for {share}; pass a shorter period, "
                       f"e.g. --sync-steps {max(1, agent_steps // 10)}", UserWarning, stacklevel=3)
 
 
@@ -285,7 +287,7 @@ def imitate_job(
             "reward_overrides": dict(reward_overrides or {}), "backbone": backbone, **({"wandb": wandb} if wandb else {}),
             **({"compile_mode": compile_mode} if compile_mode else {})}
     rconf = rewarder.config.to_dict() if hasattr(rewarder.config, "to_dict") else dict(rewarder.config)
-    warn_if_never_synced(rconf, frames // int(getattr(env, "action_repeat", 1)))
+    warn_if_rarely_synced(rconf, frames // int(getattr(env, "action_repeat", 1)))
     identity = demo_identity(demos, demo_set)
     config_path = os.path.join(out, "config.json")
     random: list[float | None] = [None]
