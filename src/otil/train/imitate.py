@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import asdict
 from typing import Any
 
@@ -62,8 +63,6 @@ def warn_if_rarely_synced(rconf: dict[str, Any], agent_steps: int) -> None:
     docs/benchmarks.md)."""
     sync = int(rconf.get("sync_steps") or 0)
     if rconf.get("preprocessor") == "target_encoder" and sync > agent_steps / 5:
-        import warnings
-
         share = "the whole run" if sync > agent_steps else f"the first {sync / agent_steps:.0%} of the run"
         warnings.warn(f"the target encoder syncs every {sync} agent steps, and this run has {agent_steps}: its "
                       f"reward uses the initial, untrained encoder for {share}; pass a shorter period, "
