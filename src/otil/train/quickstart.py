@@ -21,7 +21,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from otil.experiments.report import find_runs, plot_curves
+from otil.experiments.plots import plot_curves
+from otil.experiments.runs import find_runs
 from otil.train.checkpoint import CHECKPOINT
 from otil.train.imitate import imitate, resume_imitate
 
