@@ -10,7 +10,8 @@ from otil.rewards.costs import COSTS, cosine, euclidean, sqeuclidean
 from otil.rewards.errors import RewarderInputError
 from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocessor
 from otil.rewards.presets import OVERRIDES, PAPER_PRESETS, PRESETS, SCALES, make_rewarder, preset_defaults, resolve_config
-from otil.rewards.rewarder import GROMOV_SOLVERS, SOLVERS, Rewarder, RewarderConfig
+from otil.rewards.config import GROMOV_SOLVERS, SOLVERS, RewarderConfig
+from otil.rewards.rewarder import Rewarder
 from otil.rewards.squash import SQUASHES, squash
 
 __all__ = [

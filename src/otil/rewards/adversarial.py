@@ -27,7 +27,7 @@ from torch import Tensor, nn
 
 from otil.nn import MLP, ConvEncoder
 from otil.rewards.errors import RewarderInputError
-from otil.rewards.rewarder import _check_traj, _demo_arrays
+from otil.rewards.inputs import check_traj, demo_arrays
 
 
 class DACRewarder:
@@ -54,7 +54,7 @@ class DACRewarder:
             raise RewarderInputError(f"dac lr must be a number in (0, 1], got {lr!r}")
         if grad_penalty > 1e6:
             raise RewarderInputError(f"dac grad_penalty must be in [0, 1e6], got {grad_penalty!r}")
-        arrays = _demo_arrays(demos)
+        arrays = demo_arrays(demos)
         self.obs_shape = tuple(arrays[0].shape[1:])
         self.device = torch.device(device)
         self.grad_penalty, self.batch_size, self.update_every = float(grad_penalty), batch_size, update_every
@@ -83,7 +83,7 @@ class DACRewarder:
     def __call__(self, agent_obs: Any) -> np.ndarray:
         """r(o_k) = log D(o_k) - log(1 - D(o_k)) for each observation given."""
         arr = agent_obs.detach().cpu().numpy() if isinstance(agent_obs, Tensor) else np.asarray(agent_obs)
-        _check_traj(arr, "agent trajectory")
+        check_traj(arr, "agent trajectory")
         if tuple(arr.shape[1:]) != self.obs_shape:
             raise RewarderInputError(f"agent observations have per-step shape {tuple(arr.shape[1:])}, demos {self.obs_shape}")
         x = torch.as_tensor(arr, device=self.device)

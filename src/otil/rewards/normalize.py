@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import torch
 from torch import Tensor
 
 REWARD_NORMS = ("none", "per_step", "auto", "running")

@@ -46,9 +46,11 @@ from otil.rewards.costs import COSTS
 from otil.rewards.errors import RewarderInputError
 from otil.rewards.preprocess import PREPROCESSORS
 from otil.rewards.normalize import REWARD_NORMS
-from otil.rewards.rewarder import (
-    EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, Rewarder, RewarderConfig, _demo_arrays,
+from otil.rewards.config import (
+    EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, RewarderConfig,
 )
+from otil.rewards.inputs import demo_arrays
+from otil.rewards.rewarder import Rewarder
 from otil.rewards.squash import SQUASHES
 
 #: the paper's five presets, then newer work (module doc)
@@ -244,7 +246,7 @@ def make_rewarder(
         RewarderInputError: unknown preset, override name or value (the
             message lists the valid ones), or demonstrations it cannot use.
     """
-    arrays = _demo_arrays(demos)
+    arrays = demo_arrays(demos)
     if setting is None:  # a loaded demo set knows its environment: Atari frames get Atari's scale, not DMC's
         meta = getattr(demos, "meta", None)
         if isinstance(meta, dict) and str(meta.get("env_id", "")).startswith("atari:"):

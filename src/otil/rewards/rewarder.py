@@ -27,8 +27,6 @@ weight, which carries no mass; the agent trajectory is never padded.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
-from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -38,135 +36,17 @@ from torch import Tensor, nn
 from otil import ot
 from otil.device import check_device
 from otil.ot import ConvergenceWarning
-from otil.rewards.aggregate import AGGREGATES, SUBSAMPLE_OFFSETS, aggregate, concat_demos
+from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
+from otil.rewards.config import (
+    CONFIG_DEFAULTS, EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, LINEAR_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, _PATH_SOLVERS,
+    RewarderConfig,
+)
 from otil.rewards.costs import COSTS
 from otil.rewards.errors import RewarderInputError
+from otil.rewards.inputs import check_traj, demo_arrays
 from otil.rewards.normalize import REWARD_NORMS, RewardNormalizer
 from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocessor
 from otil.rewards.squash import SQUASHES, squash
-
-SOLVERS = ("sinkhorn", "emd", "greedy", "gw", "gdtw", "soft_dtw", "dtw", "identity", "nearest", "orca")
-LINEAR_SOLVERS = ("sinkhorn", "emd", "greedy", "soft_dtw", "dtw", "identity", "nearest")
-#: solvers that take a plan mask (mask="band")
-MASK_SOLVERS = ("sinkhorn", "nearest")
-#: which pairs of steps a plan may use: all, or a band around the (proportional) diagonal
-MASKS = ("none", "band")
-GROMOV_SOLVERS = ("gw", "gdtw")
-_PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")  # alignments that are not unit-mass couplings
-#: what pixels are embedded with by the encoder-based preprocessors (see RewarderConfig.embedding)
-EMBEDDINGS = ("conv", "trunk")
-#: what Sinkhorn's eps is relative to: absolute (as POT's reg), or relative (times the largest cost of the batch)
-EPS_MODES = ("absolute", "relative")
-
-
-@dataclass(frozen=True)
-class RewarderConfig:
-    """Every choice of Table 1, resolved. Build one with :func:`otil.rewards.make_rewarder`."""
-
-    preset: str
-    """the preset the config started from (otil, pwil, sil, gwil, gdtw)"""
-    preprocessor: str
-    """f_phi: identity, expert_standardize, agent_standardize, discriminator, target_encoder, encoder, random_encoder"""
-    cost: str
-    """ground cost: cosine (Eq. 8), euclidean, sqeuclidean"""
-    solver: str
-    """alignment: sinkhorn, emd, greedy, gw, gdtw, soft_dtw, dtw, identity, nearest (Min-Distance), orca"""
-    squash: str
-    """s(x): linear (alpha x) or exp (alpha exp(sigma x), sigma = beta T / sqrt(d))"""
-    aggregate: str
-    """over demos: mean (Eq. 7), argmax, topk (Eq. 12), concat (PWIL)"""
-    top_k: int
-    """K of the top-K aggregate"""
-    scale: float
-    """alpha, the reward scale (Table 2: 10 DMC states, 200 DMC pixels, 1000 Atari)"""
-    beta: float
-    """beta of the exp squashing (PWIL: 5)"""
-    eps: float | None
-    """entropic regularisation (sinkhorn; gw when set), soft-DTW temperature, or ORCA's tau; None: solver default"""
-    num_demos: int | None = None
-    """use only the first num_demos demonstrations (GWIL, GDTW-IL: 1); None: all"""
-    update_every: int = 1
-    """P: agent_standardize refresh period, and target-encoder sync period for the loop, in episodes"""
-    subsample: int | None = None
-    """keep every subsample-th demo step: concat aggregate (None: N, about one trajectory's length); other
-    aggregates subsample each demo when set (None: every step), after the preprocessor's statistics"""
-    max_iter: int | None = None
-    """solver iteration cap; None: solver default"""
-    tol: float | None = None
-    """solver tolerance (sinkhorn: marginal error); None: solver default"""
-    embedding: str = "conv"
-    """what the encoder-based preprocessors embed pixels with: conv (the RL encoder's conv features, 39,200-d
-    at 84 x 84) or trunk (encoder then the actor's trunk, Linear-LayerNorm-Tanh to Table 2's feature dim 50, as
-    ROT embeds); agents without an actor trunk (DQN) use conv"""
-    sync_steps: int = 0
-    """target-encoder sync period in agent steps (checked at episode ends; ROT: 10,000); 0: every
-    update_every (P) episodes, Eq. (10)"""
-    eps_mode: str = "absolute"
-    """sinkhorn's eps: absolute (POT's reg; the paper's 0.01 on the cosine cost, which lies in [0, 2]) or
-    relative (eps times the largest cost of the episode's batch, for unbounded costs such as euclidean)"""
-    mask: str = "none"
-    """which (agent step, demo step) pairs the plan may use: none (all) or band (|i/n - j/m| within mask_width
-    steps, TemporalOT's Eq. (6) mask, Fu et al. 2024; Segment-Matching's segment); sinkhorn and nearest"""
-    mask_width: int = 2
-    """k, the band's half-width in steps (TemporalOT: 2)"""
-    context: int = 1
-    """the context cost (TemporalOT, Eq. (5)): the cost averaged over this many forward-shifted copies,
-    C_ij = (1/K) sum_{l<K} c(x_{i+l}, e_{j+l}) (indices clipped at each trajectory's end); 1: the plain cost"""
-    tau_a: float | None = None
-    """unbalanced sinkhorn: KL penalty on the agent's marginal (None: a hard constraint)"""
-    tau_b: float | None = None
-    """unbalanced sinkhorn: KL penalty on the demos' marginal (None: a hard constraint)"""
-    reward_norm: str = "none"
-    """reward magnitude: none (the paper), per_step (times T), auto (ROT's scale from the first episode), running
-    (divided by the running std); see otil.rewards.normalize"""
-    subsample_offset: str = "first"
-    """concat aggregate: each demo's subsampling starts at its first step (the paper) or at a random offset
-    (the official PWIL code)"""
-    overrides: tuple[str, ...] = field(default=())
-    """names set explicitly by the caller (for error messages and logs)"""
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def _demo_arrays(demos: Any) -> list[np.ndarray]:
-    """Accept a list of arrays, an array (N, T, ...), or a demo set with ``.observations``."""
-    if hasattr(demos, "observations") and not isinstance(demos, np.ndarray):
-        demos = demos.observations
-    if isinstance(demos, np.ndarray):
-        if demos.dtype == object:
-            demos = list(demos)
-        elif demos.ndim < 3:
-            raise RewarderInputError(f"demos as one array must have shape (N, T, ...), got {demos.shape}")
-        else:
-            demos = list(demos)
-    if isinstance(demos, (str, bytes)) or not isinstance(demos, Sequence):
-        raise RewarderInputError(f"demos must be a list of arrays (T_i, d) or (T_i, C, H, W), got {type(demos).__name__}")
-    if len(demos) == 0:
-        raise RewarderInputError("demos is empty: give at least one demonstration")
-    out = []
-    for i, d in enumerate(demos):
-        arr = d.detach().cpu().numpy() if isinstance(d, Tensor) else np.asarray(d)
-        _check_traj(arr, f"demo {i}")
-        out.append(np.ascontiguousarray(arr))  # a reversed view (x[::-1]) has negative strides torch cannot take
-    shapes = {a.shape[1:] for a in out}
-    if len(shapes) > 1:
-        raise RewarderInputError(f"demos have mixed per-step shapes {sorted(shapes)}; all demos must share one observation shape")
-    return out
-
-
-def _check_traj(arr: np.ndarray, what: str) -> None:
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise RewarderInputError(f"{what} must be a numeric array, got dtype {arr.dtype}")
-    if arr.ndim not in (2, 4):
-        raise RewarderInputError(f"{what} must have shape (T, d) for states or (T, C, H, W) for pixels, got {arr.shape}")
-    if arr.shape[0] == 0:
-        raise RewarderInputError(f"{what} is empty (0 steps)")
-    if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
-        raise RewarderInputError(f"{what} contains NaN or inf")
-
-
-_DEFAULTS = {f.name: f.default for f in fields(RewarderConfig) if f.default is not MISSING}
 
 
 class Rewarder:
@@ -195,7 +75,7 @@ class Rewarder:
             self.device = check_device(device)
         except ValueError as exc:
             raise RewarderInputError(str(exc)) from None
-        arrays = _demo_arrays(demos)
+        arrays = demo_arrays(demos)
         if config.num_demos is not None:
             arrays = arrays[: config.num_demos]
         self.obs_shape: tuple[int, ...] = tuple(arrays[0].shape[1:])
@@ -240,7 +120,7 @@ class Rewarder:
     # -- the pipeline ----------------------------------------------------
     def _check_agent(self, agent_obs: Any) -> np.ndarray:
         arr = agent_obs.detach().cpu().numpy() if isinstance(agent_obs, Tensor) else np.asarray(agent_obs)
-        _check_traj(arr, "agent trajectory")
+        check_traj(arr, "agent trajectory")
         arr = np.ascontiguousarray(arr)  # negative strides (x[::-1]) are copied once
         self.preprocessor.check_obs(tuple(arr.shape[1:]), "the agent trajectory")
         if tuple(arr.shape[1:]) != self.obs_shape and self.config.solver not in GROMOV_SOLVERS:
@@ -479,7 +359,7 @@ class Rewarder:
                 "preprocessor": self.preprocessor.state_dict(), "normalizer": self.normalizer.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        saved = {**_DEFAULTS, **state["config"]}  # a checkpoint from before a field existed has its default
+        saved = {**CONFIG_DEFAULTS, **state["config"]}  # a checkpoint from before a field existed has its default
         if saved != self.config.to_dict():
             raise RewarderInputError("rewarder state was saved with another configuration")
         self.episodes = int(state["episodes"])
