@@ -7,7 +7,8 @@ Run (each phase restarts where it stopped: finished runs are skipped, stopped on
   python benchmarks/rewards.py table   [--csv docs/results/rewards_runs.csv] [--plot docs/results/rewards.png]
 
 Tasks and budgets (issue 21): cartpole_swingup 100k frames at action repeat 8,
-walker_walk 300k and cheetah_run 500k at repeat 2; demos from data/demos. The
+walker_walk 300k and cheetah_run 500k at repeat 2; finger_spin, the fourth task
+with shipped demos, 300k at repeat 2; demos from data/demos. The
 backbone is the same for every method and for the true-reward run beside them
 (``otil rl``, same seed): SAC, hidden 256, lr 3e-4, 4000 seed frames (or
 ``--backbone ddpg``). Each run is its own process at one thread
@@ -40,7 +41,8 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
 #: task -> (frames, action repeat)
-TASKS = {"dmc:cartpole_swingup": (100_000, 8), "dmc:walker_walk": (300_000, 2), "dmc:cheetah_run": (500_000, 2)}
+TASKS = {"dmc:cartpole_swingup": (100_000, 8), "dmc:walker_walk": (300_000, 2), "dmc:cheetah_run": (500_000, 2),
+         "dmc:finger_spin": (300_000, 2)}
 PAPER = ["otil", "pwil", "sil", "gwil", "gdtw", "dac"]
 NEWER = ["temporal_ot", "orca", "min_distance", "segment_matching"]
 #: the paper's presets with one new part: reward magnitude (issue 21, item 2) and PWIL as its official code (item 3)
