@@ -194,7 +194,8 @@ def _agent_pairs(pairs: list[str] | None, command: str) -> dict[str, object]:
 BACKBONE_CHOICES = ("sac", "ddpg", "drqv2", "dqn")
 BACKBONE_HELP = ("RL backbone (default: by observations). States: sac (default) or ddpg (DrQ-v2's DDPG on states, "
                  "noise std linear(1, 0.1) over 1M agent steps, DrQ-v2's unit: 2M frames at repeat 2; Table 2); pixels: "
-                 "drqv2 (the same noise over 500k agent steps); Atari: dqn")
+                 "drqv2 (the same noise over 500k agent steps); Atari: dqn. n-step returns as Table 2: 1 on states, 3 on "
+                 "pixels and Atari; --agent nstep=N sets another (DrQ-v2's code: 3)")
 
 #: rewarder overrides as flags: flag -> make_rewarder name
 REWARD_FLAGS = {

@@ -50,6 +50,8 @@ class DQNConfig:
     """frames over which epsilon decays linearly"""
     eval_eps: float = 0.001
     """epsilon of the evaluation policy"""
+    nstep: int = 3
+    """n of the n-step returns the replay forms (Table 2: 3 for Atari)"""
 
 
 class NatureEncoder(nn.Module):

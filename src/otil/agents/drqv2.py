@@ -62,6 +62,9 @@ class DrQv2Config:
     """exploration std goes linearly from 1.0 to 0.1 over these agent steps (DrQ-v2's unit; frames = steps x repeat)"""
     stddev_clip: float = 0.3
     """clip of the target policy smoothing noise"""
+    nstep: int = 3
+    """n of the n-step returns the replay forms (Table 2: 3 for DMC pixels, as DrQ-v2's code; 1 for DMC
+    states, which the DDPG states backbone sets)"""
 
     @classmethod
     def cpu(cls, **kw: Any) -> "DrQv2Config":

@@ -53,6 +53,8 @@ class SACConfig:
     """one gradient update every this many agent steps"""
     seed_frames: int = 12000
     """uniformly random actions for the first frames"""
+    nstep: int = 1
+    """n of the n-step returns the replay forms (Table 2: 1 for DMC states)"""
 
     @classmethod
     def cpu(cls, **kw: Any) -> "SACConfig":

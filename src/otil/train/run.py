@@ -86,24 +86,26 @@ def build(
         config: Any = _agent_config(DQNConfig, overrides)
         agent: Any = DQN(obs_shape=shape, num_actions=int(space.n), config=config, action_repeat=repeat, device=device, seed=seed)
         replay: Any = PixelReplayBuffer(capacity=min(steps, 1_000_000), frame_shape=(1, *shape[1:]), action_shape=(),
-                                        frame_stack=shape[0], action_dtype=np.int64, nstep=3, gamma=config.discount)
+                                        frame_stack=shape[0], action_dtype=np.int64, nstep=config.nstep,
+                                        gamma=config.discount)
         return env, eval_env, agent, replay, "dqn", config
     if kind == "pixels":
         config = _agent_config(DrQv2Config, {**table2.agent_defaults(env_id, "pixels"), **overrides})
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
         capacity = table2.replay_capacity(env_id, "pixels", 150_000)
         replay = PixelReplayBuffer(capacity=min(steps, capacity), frame_shape=(3, *shape[1:]), action_shape=space.shape,
-                                   frame_stack=shape[0] // 3, nstep=3, gamma=config.discount)
+                                   frame_stack=shape[0] // 3, nstep=config.nstep, gamma=config.discount)
         return env, eval_env, agent, replay, "drqv2", config
     if backbone == "ddpg":
-        config = _agent_config(DrQv2Config, {"std_schedule_steps": 1_000_000, **overrides})
+        config = _agent_config(DrQv2Config, {"std_schedule_steps": 1_000_000, "nstep": 1, **overrides})  # Table 2: states
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device,
                       seed=seed)
     else:
         config = _agent_config(SACConfig, overrides)
         agent = SAC(obs_dim=shape[0], action_dim=space.shape[0], config=config, action_repeat=repeat, device=device,
                     seed=seed)
-    replay = ReplayBuffer(capacity=steps, obs_shape=shape, action_shape=space.shape, nstep=1, gamma=config.discount)
+    replay = ReplayBuffer(capacity=steps, obs_shape=shape, action_shape=space.shape, nstep=config.nstep,
+                          gamma=config.discount)
     return env, eval_env, agent, replay, backbone, config
 
 
