@@ -12,7 +12,7 @@ ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "data")
 DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
 WALKER_MIN = 900  # issue 23: the DDPG expert of 2026-12-17 (965 at 300k frames), demos 950-989
 CHEETAH_MIN = 750  # issue 23: the DDPG expert of 2026-12-17 (821 at 1M frames), demos 795-827
-FINGER_MIN = 700  # the SAC expert of 2026-12-17 (736 at 500k frames), demos 713-773; issue 23's target, 800, not yet
+FINGER_MIN = 740  # the DDPG expert of 2026-12-18 (780 at 500k frames), demos 748-786; issue 23's target, 800, not yet
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -51,7 +51,7 @@ def test_shipped_finger_demos_are_states_of_their_expert():
     assert len(d) == 10 and d.observations[0].shape == (501, 9)
     assert d.returns.min() >= FINGER_MIN
     made = d.meta["made_by"]
-    assert made["expert_backbone"] == "sac" and made["expert_frames"] == 500_000
+    assert made["expert_backbone"] == "ddpg" and made["expert_frames"] == 500_000
 
 
 # the cartpole expert meets issue 3's goal (800), walker and cheetah issue 23's (900 and 750)
