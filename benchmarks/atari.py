@@ -45,10 +45,9 @@ from rewards import _launch  # noqa: E402  (one run per process at one thread, l
 
 #: candidates whose games end by themselves: Pong at 21 points, Boxing and Freeway on a clock. (An untrained
 #: greedy Breakout player never presses FIRE, so each of its evaluation episodes runs to ALE's 108k-frame cap:
-#: 257 s each on this machine, shared, before any learning.) A 400k-frame screen of these three moved none of
-#: them off random play (docs/benchmarks.md, 2026-12-18), as Dopamine's published DQN curves predict (same
-#: Adam and lr): of these and Breakout only Breakout rises within 2M frames (1.8 over the first 1M, 6.5 over
-#: the second), so ``curves --game Breakout --frames 2000000`` is the pick, with fewer evaluation episodes.
+#: 257 s each on this machine, shared, before any learning.) The 400k-frame screen of 2026-12-18 picked
+#: Freeway: 18 at 400k against random play's 0, while Pong and Boxing stayed at or below random
+#: (docs/benchmarks.md), so ``curves --game Freeway --frames 1000000`` is the run.
 GAMES = ["Boxing", "Pong", "Freeway"]
 
 
