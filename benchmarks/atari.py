@@ -55,18 +55,21 @@ def _exe() -> str:
     return os.path.join(os.path.dirname(sys.executable), "otil")
 
 
-def _done(path: str) -> bool:
+def _done(path: str, frames: int) -> bool:
+    """The run at ``path`` finished with at least ``frames`` frames (a screen's run is not done for the curves:
+    ``otil rl --resume --frames`` trains it further)."""
     try:
         with open(os.path.join(path, "summary.json")) as f:
-            return not json.load(f).get("interrupted")
+            summary = json.load(f)
     except FileNotFoundError:
         return False
+    return not summary.get("interrupted") and int(summary.get("frames", 0)) >= frames
 
 
 def _run(a: argparse.Namespace, game: str, method: str, frames: int) -> list[str] | None:
     """The otil command that starts, resumes or skips (None) the ``method`` run on ``game``."""
     path = os.path.join(a.out, game, method)
-    if _done(path):
+    if _done(path, frames):
         return None
     verb = "rl" if method == "dqn" else "train"
     if os.path.exists(os.path.join(path, "checkpoint.pt")):
