@@ -17,7 +17,8 @@ MASK_SOLVERS = ("sinkhorn", "nearest")
 #: which pairs of steps a plan may use: all, or a band around the (proportional) diagonal
 MASKS = ("none", "band")
 GROMOV_SOLVERS = ("gw", "gdtw")
-_PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")  # alignments that are not unit-mass couplings
+#: alignments that are not unit-mass couplings (their pseudo-rewards are divided by T for the same scale)
+PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")
 #: what pixels are embedded with by the encoder-based preprocessors (see RewarderConfig.embedding)
 EMBEDDINGS = ("conv", "trunk")
 #: what Sinkhorn's eps is relative to: absolute (as POT's reg), or relative (times the largest cost of the batch)

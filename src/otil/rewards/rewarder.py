@@ -38,7 +38,7 @@ from otil.device import check_device
 from otil.ot import ConvergenceWarning
 from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
 from otil.rewards.config import (
-    CONFIG_DEFAULTS, EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, LINEAR_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, _PATH_SOLVERS,
+    CONFIG_DEFAULTS, EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, LINEAR_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, PATH_SOLVERS,
     RewarderConfig,
 )
 from otil.rewards.costs import COSTS
@@ -246,7 +246,7 @@ class Rewarder:
                 info = ot.SolverInfo(iterations=n, marginal_error=zero, converged=True, value=-pseudo.sum(-1))
             else:
                 P, info = self._solve(C, mask, n)
-                if cfg.solver in _PATH_SOLVERS:
+                if cfg.solver in PATH_SOLVERS:
                     P.div_(n)
                 pseudo = P.mul_(C).sum(-1).neg_()  # Eq. (5), in place: no third (N, n, M) tensor
                 del P
@@ -257,7 +257,7 @@ class Rewarder:
                 self._expert_intra = cost(XE, XE)  # (N, M, M), cached with the features
             Ce = self._expert_intra
             P, info = getattr(ot, cfg.solver)(Ca.unsqueeze(0), Ce, None, mask, return_info=True, **self._solver_kwargs())
-            if cfg.solver in _PATH_SOLVERS:
+            if cfg.solver in PATH_SOLVERS:
                 P.div_(n)
             pseudo = -(ot.quadratic_tensor(Ca.double(), Ce.double(), P.double()) * P.double()).sum(-1).float()  # Eq. (6)
         ot_costs = -pseudo.sum(-1)  # (N,): <C, P> (or the quadratic energy)
@@ -324,7 +324,7 @@ class Rewarder:
         E, n, N = xa.shape[0], xa.shape[1], XE.shape[1]
         C = COSTS[cfg.cost](xa.unsqueeze(1), XE)  # (E, N, n, M)
         P, info = self._solve(C.reshape(E * N, n, -1), mask.repeat(E, 1), n)
-        if cfg.solver in _PATH_SOLVERS:
+        if cfg.solver in PATH_SOLVERS:
             P.div_(n)
         pseudo = P.mul_(C.reshape(E * N, n, -1)).sum(-1).neg_().reshape(E, N, n)
         out = []
