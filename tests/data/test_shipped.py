@@ -74,3 +74,23 @@ def test_shipped_data_stays_under_25_mb():
     total = sum(os.path.getsize(os.path.join(d, f)) for top in (ROOT, shipped) for d, _, files in os.walk(top)
                 for f in files if not os.path.islink(os.path.join(d, f)))
     assert total < 25e6, f"data/ and the package's shipped files hold {total / 1e6:.1f} MB"
+
+
+def test_docs_table_of_shipped_data_matches_the_files():
+    """docs/demonstrations.md, "What ships": each row's demo returns and expert backbone are the file's own."""
+    import re
+
+    with open(os.path.join(ROOT, "..", "docs", "demonstrations.md")) as f:
+        rows = [line for line in f if re.match(r"\| `dmc:\w+`", line)]
+    checked = 0
+    for row in rows:
+        _, task, demos, expert, returns, _ = (c.strip() for c in row.split("|"))
+        path = re.search(r"data/demos/\w+\.npz", demos).group(0)
+        d = load_demos(os.path.join(ROOT, "..", path), obs="states", env_id=task.split("`")[1])
+        lo, hi = (float(x) for x in returns.split("-"))
+        assert abs(d.returns.min() - lo) <= 1 and abs(d.returns.max() - hi) <= 1, (path, returns, d.returns)
+        made = d.meta["made_by"]
+        if "expert_backbone" in made:  # the sets made before backbones were recorded are SAC's
+            assert expert.lower().startswith(made["expert_backbone"]), (path, expert, made["expert_backbone"])
+        checked += 1
+    assert checked == len(os.listdir(os.path.join(ROOT, "demos")))  # every shipped set has its row
