@@ -41,7 +41,7 @@ import numpy as np
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, os.path.join(ROOT, "src"))
 
-from rewards import _launch  # noqa: E402  (one run per process at one thread, logged)
+from rewards import _launch, done  # noqa: E402  (one run per process at one thread, logged; finished runs)
 
 #: candidates whose games end by themselves: Pong at 21 points, Boxing and Freeway on a clock. (An untrained
 #: greedy Breakout player never presses FIRE, so each of its evaluation episodes runs to ALE's 108k-frame cap:
@@ -55,21 +55,10 @@ def _exe() -> str:
     return os.path.join(os.path.dirname(sys.executable), "otil")
 
 
-def _done(path: str, frames: int) -> bool:
-    """The run at ``path`` finished with at least ``frames`` frames (a screen's run is not done for the curves:
-    ``otil rl --resume --frames`` trains it further)."""
-    try:
-        with open(os.path.join(path, "summary.json")) as f:
-            summary = json.load(f)
-    except FileNotFoundError:
-        return False
-    return not summary.get("interrupted") and int(summary.get("frames", 0)) >= frames
-
-
 def _run(a: argparse.Namespace, game: str, method: str, frames: int) -> list[str] | None:
     """The otil command that starts, resumes or skips (None) the ``method`` run on ``game``."""
     path = os.path.join(a.out, game, method)
-    if _done(path, frames):
+    if done(path, frames):
         return None
     verb = "rl" if method == "dqn" else "train"
     if os.path.exists(os.path.join(path, "checkpoint.pt")):

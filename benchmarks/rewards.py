@@ -69,19 +69,28 @@ def variant_flags(method: str) -> list[str]:
     return out
 
 
+def done(path: str, frames: int) -> bool:
+    """The run at ``path`` finished with at least ``frames`` frames (one that finished with fewer, a smoke
+    run or a screen's, is not done: ``--resume --frames`` trains it further)."""
+    try:
+        with open(os.path.join(path, "summary.json")) as f:
+            summary = json.load(f)
+    except FileNotFoundError:
+        return False
+    return not summary.get("interrupted") and int(summary.get("frames", 0)) >= frames
+
+
 def command(a: argparse.Namespace, task: str, method: str, seed: int) -> list[str] | None:
     """The otil command that starts, resumes or skips (None) one run."""
     path = run_dir(a.out, task, method, seed)
-    if os.path.exists(os.path.join(path, "summary.json")):
-        with open(os.path.join(path, "summary.json")) as f:
-            if not json.load(f).get("interrupted"):
-                return None
+    frames, repeat = TASKS[task]
+    frames = a.frames or frames
+    if done(path, frames):
+        return None
     exe = [os.path.join(os.path.dirname(sys.executable), "otil")]
     verb = "rl" if method == RL else "train"
     if os.path.exists(os.path.join(path, "checkpoint.pt")):
-        return [*exe, verb, "--resume", path, "--no-progress"]
-    frames, repeat = TASKS[task]
-    frames = a.frames or frames
+        return [*exe, verb, "--resume", path, "--frames", str(frames), "--no-progress"]
     cmd = [*exe, verb, "--env", task, "--out", path, "--frames", str(frames), "--seed", str(seed),
            "--hidden-dim", str(a.hidden_dim), "--lr", str(a.lr), "--seed-frames", str(a.seed_frames),
            "--eval-every", str(frames // 30 // 1000 * 1000 or 1000), "--checkpoint-every", str(frames // 10),

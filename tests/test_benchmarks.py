@@ -22,3 +22,56 @@ def test_a_benchmark_script_imports_and_answers_help(path, monkeypatch, capsys):
         module.main()
     assert exit_.value.code == 0
     assert "usage:" in capsys.readouterr().out
+
+
+def _script(name, monkeypatch):
+    monkeypatch.syspath_prepend(BENCH)
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", os.path.join(BENCH, f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _fake_run(path, *, frames=None, interrupted=False, checkpoint=False):
+    import json
+
+    os.makedirs(path, exist_ok=True)
+    with open(os.path.join(path, "config.json"), "w") as f:
+        f.write("{}")
+    if frames is not None:
+        with open(os.path.join(path, "summary.json"), "w") as f:
+            json.dump({"frames": frames, "interrupted": interrupted}, f)
+    if checkpoint:
+        open(os.path.join(path, "checkpoint.pt"), "wb").close()
+
+
+def test_the_long_benchmarks_skip_finished_runs_and_train_shorter_ones_on(tmp_path, monkeypatch):
+    """benchmarks/rewards.py and atari.py run for hours across sessions: a run finished at the budget is
+    skipped, one finished short of it (a screen's, a smoke run's) or interrupted resumes with the budget,
+    one that died before its first checkpoint starts over."""
+    import argparse
+
+    rewards, atari = _script("rewards", monkeypatch), _script("atari", monkeypatch)
+    a = argparse.Namespace(out=str(tmp_path / "r"), frames=None, hidden_dim=256, lr=3e-4, seed_frames=4000,
+                           backbone=None)
+    task, budget = "dmc:walker_walk", rewards.TASKS["dmc:walker_walk"][0]
+    path = rewards.run_dir(a.out, task, "otil", 0)
+    fresh = rewards.command(a, task, "otil", 0)
+    assert fresh[1:3] == ["train", "--env"] and fresh[fresh.index("--frames") + 1] == str(budget)
+    _fake_run(path, frames=budget)
+    assert rewards.command(a, task, "otil", 0) is None
+    _fake_run(path, frames=budget // 3, checkpoint=True)
+    assert rewards.command(a, task, "otil", 0)[1:] == ["train", "--resume", path, "--frames", str(budget), "--no-progress"]
+    _fake_run(path, frames=budget, interrupted=True, checkpoint=True)
+    assert rewards.command(a, task, "otil", 0)[2] == "--resume"
+    os.remove(os.path.join(path, "checkpoint.pt"))
+    os.remove(os.path.join(path, "summary.json"))
+    assert rewards.command(a, task, "otil", 0)[-1] == "--overwrite"  # died before its first checkpoint
+
+    b = argparse.Namespace(out=str(tmp_path / "a"), seed=0, seed_frames=80_000, eps_frames=250_000,
+                           eval_every=50_000, eval_episodes=3)
+    dqn = os.path.join(b.out, "Freeway", "dqn")
+    _fake_run(dqn, frames=400_000, checkpoint=True)  # the screen's run, for the curves' 1M
+    assert atari._run(b, "Freeway", "dqn", 1_000_000)[1:] == ["rl", "--resume", dqn, "--frames", "1000000",
+                                                               "--no-progress"]
+    assert atari._run(b, "Freeway", "dqn", 400_000) is None
