@@ -11,25 +11,23 @@ BENCH = os.path.join(os.path.dirname(__file__), "..", "benchmarks")
 SCRIPTS = sorted(p for p in glob.glob(os.path.join(BENCH, "*.py")) if not os.path.basename(p).startswith("_"))
 
 
-@pytest.mark.parametrize("path", SCRIPTS, ids=os.path.basename)
-def test_a_benchmark_script_imports_and_answers_help(path, monkeypatch, capsys):
-    monkeypatch.syspath_prepend(BENCH)  # the scripts import their shared helpers (_loop, rewards) from there
-    spec = importlib.util.spec_from_file_location(f"bench_{os.path.basename(path)[:-3]}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # not __main__: nothing runs
-    monkeypatch.setattr(sys, "argv", [path, "--help"])
-    with pytest.raises(SystemExit) as exit_:
-        module.main()
-    assert exit_.value.code == 0
-    assert "usage:" in capsys.readouterr().out
-
-
 def _script(name, monkeypatch):
+    """benchmarks/<name>.py as a module; the scripts import their shared helpers (_loop, rewards) from there."""
     monkeypatch.syspath_prepend(BENCH)
     spec = importlib.util.spec_from_file_location(f"bench_{name}", os.path.join(BENCH, f"{name}.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=os.path.basename)
+def test_a_benchmark_script_imports_and_answers_help(path, monkeypatch, capsys):
+    module = _script(os.path.basename(path)[:-3], monkeypatch)  # not __main__: nothing runs
+    monkeypatch.setattr(sys, "argv", [path, "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        module.main()
+    assert exit_.value.code == 0
+    assert "usage:" in capsys.readouterr().out
 
 
 def _fake_run(path, *, frames=None, interrupted=False, checkpoint=False):
