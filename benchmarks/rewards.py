@@ -19,7 +19,11 @@ run's (same seed), frames until an evaluation reaches 90% of the demos'
 return, the Spearman correlation of the run's own reward with the true return
 over its first and last third of stored episodes (``otil rescore``), the
 rewarder's share of wall time and frames/s; per method the mean over seeds.
-It writes the per-run rows as CSV and a bar plot of the ratios.
+It writes the per-run rows as CSV and a bar plot of the ratios. Rows already in the CSV whose run is
+not under --out any more (a machine lost it, or it ran on another machine) are kept, so one CSV gathers
+the seeds of several sessions; a run under --out replaces its row. Each tabulated run's logs (config,
+eval and train CSVs, summary; no weights, replay or TensorBoard) are copied to --logs, so the curves
+can be drawn again (``otil report --runs``) once the run directories are gone.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import csv
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 from datetime import date
@@ -185,11 +190,53 @@ def rows(a: argparse.Namespace) -> list[dict[str, Any]]:
     return out
 
 
+#: what of a run directory is kept beside the CSV: its curves and settings, a few hundred kB at most
+LOG_FILES = ("config.json", "eval.csv", "train.csv", "summary.json")
+
+
+def keep_logs(a: argparse.Namespace, rs: list[dict[str, Any]]) -> None:
+    """Copy each tabulated run's :data:`LOG_FILES` to ``a.logs/<task>/<run>``."""
+    for r in rs:
+        name = f"{r['method']}_s{r['seed']}"
+        src, dst = os.path.join(a.out, r["task"], name), os.path.join(a.logs, r["task"], name)
+        os.makedirs(dst, exist_ok=True)
+        for f in LOG_FILES:
+            if os.path.exists(os.path.join(src, f)):
+                shutil.copy2(os.path.join(src, f), os.path.join(dst, f))
+
+
+def _number(text: str) -> int | float | None:
+    """A CSV cell as :func:`rows` wrote it: empty for None, an int, or a float."""
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def merged(rs: list[dict[str, Any]], path: str) -> list[dict[str, Any]]:
+    """``rs`` and the rows of the CSV at ``path`` for runs that ``rs`` does not hold (same task, method, seed)."""
+    if not os.path.exists(path):
+        return rs
+    key = lambda r: (r["task"], r["method"], int(r["seed"]))  # noqa: E731
+    have = {key(r) for r in rs}
+    with open(path, newline="") as f:
+        old = [r for r in csv.DictReader(f) if key(r) not in have]
+    kept = [{k: (v if k in ("task", "method") else _number(v)) for k, v in r.items()} for r in old]
+    if kept:
+        print(f"kept {len(kept)} rows of {path} whose runs are not under the --out given")
+    return sorted(rs + kept, key=key)
+
+
 def table(a: argparse.Namespace) -> None:
     rs = rows(a)
+    if rs and a.logs:
+        keep_logs(a, rs)
+    rs = merged(rs, a.csv)
     if not rs:
         raise SystemExit(f"no finished runs under {a.out}")
-    keys = list(rs[0])
+    keys = list(dict.fromkeys(k for r in rs for k in r))
     with open(a.csv, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
@@ -202,8 +249,8 @@ def table(a: argparse.Namespace) -> None:
     for r in rs:
         groups.setdefault((r["task"], r["method"]), []).append(r)
     for (task, method), g in sorted(groups.items()):
-        mean = lambda k: None if any(r[k] is None for r in g) else float(np.mean([r[k] for r in g]))  # noqa: E731
-        hits = [r["frames_to_90"] for r in g if r["frames_to_90"] is not None]
+        mean = lambda k: None if any(r.get(k) is None for r in g) else float(np.mean([r[k] for r in g]))  # noqa: E731
+        hits = [r["frames_to_90"] for r in g if r.get("frames_to_90") is not None]
         print(f"| {task} | {method} | {len(g)} | {mean('final_return'):.0f} | {fmt(mean('ratio'))} | "
               f"{len(hits)}/{len(g)}" + (f" ({min(hits) // 1000}k)" if hits else "") + f" | {fmt(mean('spearman_early'))} | "
               f"{fmt(mean('spearman_late'))} | {fmt(mean('rewarder_share'), '{:.1%}')} |")
@@ -255,6 +302,8 @@ def main() -> None:
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "rewards"))
     p.add_argument("--csv", default=os.path.join(ROOT, "docs", "results", "rewards_runs.csv"))
     p.add_argument("--plot", default=os.path.join(ROOT, "docs", "results", "rewards.png"))
+    p.add_argument("--logs", default=os.path.join(ROOT, "docs", "results", "run_logs", "rewards"),
+                   help="table: copy each run's logs (config, CSVs, summary) here; '' for none")
     a = p.parse_args()
     if a.phase == "table":
         return table(a)

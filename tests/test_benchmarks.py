@@ -73,3 +73,39 @@ def test_the_long_benchmarks_skip_finished_runs_and_train_shorter_ones_on(tmp_pa
     assert atari._run(b, "Freeway", "dqn", 1_000_000)[1:] == ["rl", "--resume", dqn, "--frames", "1000000",
                                                                "--no-progress"]
     assert atari._run(b, "Freeway", "dqn", 400_000) is None
+
+
+def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_path, monkeypatch, capsys):
+    """A session's runs are tabulated into a CSV that already holds earlier sessions' seeds (whose run
+    directories are gone): those rows stay, a run on disk replaces its own row, and the new runs' logs
+    are copied beside the CSV so that their curves outlive the run directories."""
+    import argparse
+    import csv
+    import json
+
+    rewards = _script("rewards", monkeypatch)
+    a = argparse.Namespace(out=str(tmp_path / "out"), frames=None, csv=str(tmp_path / "rows.csv"), plot=None,
+                           logs=str(tmp_path / "logs"))
+    head = ["task", "method", "seed", "frames", "final_return", "true_reward_return", "ratio"]
+    with open(a.csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(head)
+        w.writerow(["finger_spin", "otil", 0, 300000, 507.0, 534.2, 0.949])  # an earlier session's, run gone
+        w.writerow(["finger_spin", "otil", 1, 300000, 1.0, 2.0, 0.5])  # stale: its run is on disk again
+    for method, final in (("rl", 600.0), ("otil", 540.0)):
+        path = rewards.run_dir(a.out, "dmc:finger_spin", method, 1)
+        _fake_run(path, frames=300_000)
+        with open(os.path.join(path, "eval.csv"), "w") as f:
+            f.write(f"frame,eval_return\n150000,100.0\n300000,{final}\n")
+        with open(os.path.join(path, "summary.json"), "w") as f:
+            json.dump({"frames": 300_000, "fps": 200.0}, f)
+    rewards.table(a)
+    with open(a.csv, newline="") as f:
+        got = {(r["method"], int(r["seed"])): r for r in csv.DictReader(f)}
+    assert sorted(got) == [("otil", 0), ("otil", 1), ("rl", 1)]
+    assert float(got[("otil", 0)]["ratio"]) == 0.949 and got[("otil", 0)]["frames_to_90"] == ""
+    assert float(got[("otil", 1)]["ratio"]) == 0.9 and float(got[("otil", 1)]["final_return"]) == 540.0
+    assert "kept 1 rows" in capsys.readouterr().out
+    logs = os.path.join(a.logs, "finger_spin", "otil_s1")
+    assert sorted(os.listdir(logs)) == ["config.json", "eval.csv", "summary.json"]
+    assert not os.path.exists(os.path.join(a.logs, "finger_spin", "otil_s0"))
