@@ -13,7 +13,7 @@ import pytest
 from otil.cli import main
 from otil.data import load_demos
 from otil.data.demos import DemoError
-from otil.data.importers import export_minari, import_imitation, import_minari, import_rot
+from otil.data.importers import import_imitation, import_minari, import_rot
 from otil.train.quickstart import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"

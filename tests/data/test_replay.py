@@ -123,7 +123,6 @@ def test_a_wrapped_or_too_large_checkpoint_is_refused_with_the_reason():
 
 def test_pixel_replay_grows_on_resume_as_if_built_larger():
     from otil.data import PixelReplayBuffer
-    from otil.train import checkpoint as ckpt
 
     rng = np.random.default_rng(0)
     make = lambda c: PixelReplayBuffer(capacity=c, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)  # noqa: E731

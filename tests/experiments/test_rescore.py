@@ -138,7 +138,6 @@ def test_a_dac_run_is_rescored_with_its_final_discriminator(tmp_path):
 
 def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
     """A true-reward run has no reward of its own: it is scored against --demos, and its episodes line up with its log."""
-    import torch
 
     from otil.train.run import rl
 

@@ -3,8 +3,6 @@ the expert's backbone in best.json and in the demo meta, and no demo set replace
 
 import json
 
-import pytest
-
 from otil.cli import main
 from otil.data import load_demos
 
