@@ -58,26 +58,25 @@ bench-sweep: setup
 
 # Remake the shipped experts and demonstration sets: cartpole_swingup (about 30 min on 2 CPU cores),
 # walker_walk (DDPG, 300k frames: about 25 min on one core), cheetah_run (DDPG, 1M frames: about 2 h on one core)
-# and finger_spin (SAC, 500k frames: about 1.5 h on one core).
+# and finger_spin (DDPG, 500k frames: about 40 min on one core alone, 82 min beside other runs).
 # Walker and cheetah demos are states only (with frames they would be 27 and 15 MB); 'otil demos --pixels'
 # records the frames on demand. data/demos/walker_walk_sac765.npz and cheetah_run_sac690.npz are the earlier
 # sets (SAC experts, 765 and 690), kept so that the benchmarks measured on them can be rerun.
 demos: setup
-	$(BIN)/otil rl --env dmc:cartpole_swingup --frames 200000 --hidden-dim 256 --seed 0 --out data/experts/cartpole_swingup --overwrite --no-progress
-	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out src/otil/shipped/cartpole_swingup.npz --overwrite  # data/demos links here
+	$(BIN)/otil rl --env dmc:cartpole_swingup --frames 200000 --hidden-dim 256 --seed 0 --out experts/cartpole_swingup --overwrite --no-progress
 	$(BIN)/otil expert --env dmc:walker_walk --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
 	  --frames 300000 --seeds 0 --out experts/walker_walk --no-progress
-	rm -rf data/experts/walker_walk && cp -r experts/walker_walk/seed_0 data/experts/walker_walk
-	$(BIN)/otil demos --expert data/experts/walker_walk --num 10 --out data/demos/walker_walk.npz --overwrite
 	$(BIN)/otil expert --env dmc:cheetah_run --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
 	  --frames 1000000 --seeds 0 --out experts/cheetah_run --no-progress
-	rm -rf data/experts/cheetah_run && cp -r experts/cheetah_run/seed_0 data/experts/cheetah_run
-	$(BIN)/otil demos --expert data/experts/cheetah_run --num 10 --out data/demos/cheetah_run.npz --overwrite
-	$(BIN)/otil expert --env dmc:finger_spin --backbone sac --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
-	  --frames 500000 --eval-every 20000 --seeds 0 --out experts/finger_spin --no-progress
-	rm -rf data/experts/finger_spin && cp -r experts/finger_spin/seed_0 data/experts/finger_spin
-	$(BIN)/otil demos --expert data/experts/finger_spin --num 10 --out data/demos/finger_spin.npz --overwrite
-	rm -rf data/experts/*/checkpoint.pt data/experts/*/train.csv data/experts/*/tb data/experts/*/run.lock
+	$(BIN)/otil expert --env dmc:finger_spin --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
+	  --frames 500000 --seeds 0 --out experts/finger_spin --no-progress
+	# ship each expert policy-only (config, curve, summary and the networks acting needs: 0.3 MB, not 3.5 MB)
+	$(BIN)/otil export policy --run experts/cartpole_swingup --out data/experts/cartpole_swingup --overwrite
+	for t in walker_walk cheetah_run finger_spin; do \
+	  $(BIN)/otil export policy --run experts/$$t/seed_0 --out data/experts/$$t --overwrite || exit 1; done
+	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out src/otil/shipped/cartpole_swingup.npz --overwrite  # data/demos links here
+	for t in walker_walk cheetah_run finger_spin; do \
+	  $(BIN)/otil demos --expert data/experts/$$t --num 10 --out data/demos/$$t.npz --overwrite || exit 1; done
 
 clean:
 	rm -rf $(VENV) build site *.egg-info src/*.egg-info .pytest_cache

@@ -342,12 +342,19 @@ def _add_import(sub: Any) -> None:
 
 def _add_export(sub: Any) -> None:
     """The ``otil export`` subcommand."""
-    exp = sub.add_parser("export", help="an otil demo set as a Minari dataset",
-                         description="Write an otil demo set as a local Minari dataset (under MINARI_DATASETS_PATH); "
-                         "states as Box, pixels losslessly as uint8 in a Dict observation.")
-    exp.add_argument("format", choices=["minari"])
-    exp.add_argument("--demos", required=True, help="otil demo set (.npz)")
-    exp.add_argument("--dataset", required=True, help="Minari dataset id, e.g. otil/cartpole_swingup/expert-v0")
+    exp = sub.add_parser("export", help="a demo set as a Minari dataset, or a run as a policy-only expert",
+                         description="minari: write an otil demo set as a local Minari dataset (under "
+                         "MINARI_DATASETS_PATH); states as Box, pixels losslessly as uint8 in a Dict observation. "
+                         "policy: copy a finished run (config, eval.csv, summary) with an agent.pt that keeps only "
+                         "what acting needs (SAC: the actor; DDPG / DrQ-v2: encoder and actor; DQN: the Q-network), "
+                         "in float32: it rolls out the same demos and scores the same with otil demos and otil eval "
+                         "at a fraction of the size (27 MB to 7 MB for DQN on Atari), but cannot train further.")
+    exp.add_argument("format", choices=["minari", "policy"])
+    exp.add_argument("--demos", help="minari: otil demo set (.npz)")
+    exp.add_argument("--dataset", help="minari: Minari dataset id, e.g. otil/cartpole_swingup/expert-v0")
+    exp.add_argument("--run", help="policy: a finished otil rl / otil train run directory")
+    exp.add_argument("--out", help="policy: the expert directory to write, e.g. data/experts/Freeway")
+    exp.add_argument("--overwrite", action="store_true", help="policy: replace the run files in --out if it holds a run")
     exp.set_defaults(func=_export)
 
 
@@ -376,7 +383,8 @@ EXAMPLES = {
     "import": "  otil import rot --file expert_demos.pkl --env dmc:cartpole_swingup --out cartpole.npz\n"
               "  otil import minari --dataset mujoco/pendulum/expert-v0 --out pendulum.npz   # env from the dataset\n"
               "  otil import imitation --file rollouts.pkl --env gym:Pendulum-v1 --out pendulum.npz",
-    "export": "  otil export minari --demos data/demos/cartpole_swingup.npz --dataset otil/cartpole/expert-v0",
+    "export": "  otil export minari --demos data/demos/cartpole_swingup.npz --dataset otil/cartpole/expert-v0\n"
+              "  otil export policy --run runs/freeway_dqn --out data/experts/Freeway   # a policy-only expert",
     "presets": "  otil presets            # Table 1's rows as otil resolves them from states\n"
                "  otil presets --pixels",
 }

@@ -450,8 +450,19 @@ def _import(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    if args.format == "policy":
+        from otil.train.policy import export_policy
+
+        if not (args.run and args.out):
+            raise SystemExit("otil export policy: --run RUN and --out DIR are required")
+        res = export_policy(args.run, args.out, overwrite=args.overwrite)
+        print(f"wrote the policy of {res['run']} to {res['out']}: agent.pt {res['bytes_before'] / 1e6:.2f} MB -> "
+              f"{res['bytes_after'] / 1e6:.2f} MB (acts the same; cannot train further)")
+        return 0
     from otil.data.importers import export_minari
 
+    if not (args.demos and args.dataset):
+        raise SystemExit("otil export minari: --demos FILE and --dataset ID are required")
     res = export_minari(args.demos, dataset_id=args.dataset)
     print(f"wrote Minari dataset {res['dataset_id']}: {res['num_demos']} episodes ({', '.join(res['kinds'])}; "
           "pixels lossless)")

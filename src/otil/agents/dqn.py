@@ -122,6 +122,9 @@ class DQN:
                 tp.lerp_(p, c.tau)
         return {"q_loss": float(loss.detach()), "q": float(q.mean().detach()), "epsilon": self.epsilon(step)}
 
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (:mod:`otil.train.policy`)
+    POLICY = ("q",)
+
     def state_dict(self) -> dict[str, Any]:
         return {"config": asdict(self.config), "q": self.q.state_dict(), "q_target": self.q_target.state_dict(),
                 "opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state}

@@ -212,6 +212,9 @@ class DrQv2:
         return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()),
                 "q": float(q), "std": std}
 
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (:mod:`otil.train.policy`)
+    POLICY = ("encoder", "actor")
+
     def state_dict(self) -> dict[str, Any]:
         return {"config": asdict(self.config), **{k: getattr(self, k).state_dict() for k in self._parts()},
                 "rng": self.rng.bit_generator.state}

@@ -186,6 +186,9 @@ class SAC:
         return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": float(alpha),
                 "q": float(q), "entropy": float(-logp.mean().detach())}
 
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (:mod:`otil.train.policy`)
+    POLICY = ("actor",)
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "config": asdict(self.config), "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),

@@ -21,6 +21,7 @@ from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train import table2
 from otil.train.loop import LoopConfig, train
+from otil.train.policy import load_agent_state
 from otil.train.provenance import provenance
 from otil.train.wandb_log import check_settings, wandb_run
 from otil.train.rundir import RunDirError, claim, prepare_new
@@ -371,7 +372,7 @@ def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, 
     _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
                                    seed=seed, device=device, agent_overrides=cfg["agent_config"],
                                    env_kwargs=run_env_kwargs(args), backbone=cfg.get("agent"))
-    agent.load_state_dict(ckpt.load(os.path.join(run_dir, "agent.pt"), map_location=device))
+    load_agent_state(agent, ckpt.load(os.path.join(run_dir, "agent.pt"), map_location=device))  # full or policy-only
     return agent, env, cfg
 
 
