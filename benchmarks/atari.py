@@ -3,6 +3,7 @@
 Run (each phase restarts where it stopped: finished runs are skipped, stopped ones resume):
   python benchmarks/atari.py screen  [--games Boxing Pong Freeway] [--frames 500000] [--workers 2]
   python benchmarks/atari.py curves  --game Boxing [--frames 1000000]   # DQN, its demos, then OTIL from them
+  python benchmarks/atari.py curves  --game Freeway --expert data/experts/Freeway   # OTIL from a kept expert
   python benchmarks/atari.py table   [--out DIR]
 
 Issue 22 asks for one DQN curve on the true reward and one OTIL curve on a game
@@ -13,7 +14,9 @@ random policy's return, in units of the random policy's spread, per million
 frames, next to the frames/s each reached: the evidence for the pick.
 ``curves`` then trains DQN on the picked game for the full budget, rolls its
 greedy policy out into 10 demos (``otil demos``) and trains OTIL from them with
-the same backbone, seed and budget.
+the same backbone, seed and budget. With ``--expert DIR`` (a DQN run kept with
+``otil export policy``, as ``data/experts/Freeway`` is) the demos come from that
+expert and no DQN run is trained: its curve is the one kept beside it.
 
 The backbone is the paper's DQN (Table 2: Adam at 6.25e-5, batch 64, soft
 target updates, one update every 4 agent steps) with a CPU-sized start:
@@ -91,11 +94,13 @@ def screen(a: argparse.Namespace) -> None:
 def curves(a: argparse.Namespace) -> None:
     if not a.game:
         raise SystemExit("curves: name the game the screen picked, e.g. --game Boxing")
-    _launch_all(a, [(a.game, "dqn")], 1)
+    if not a.expert:
+        _launch_all(a, [(a.game, "dqn")], 1)
     demos = os.path.join(a.out, a.game, "demos.npz")
     if not os.path.exists(demos):
-        code = subprocess.call([_exe(), "demos", "--expert", os.path.join(a.out, a.game, "dqn"), "--num", "10",
-                                "--out", demos, "--no-progress"])
+        os.makedirs(os.path.dirname(demos), exist_ok=True)
+        code = subprocess.call([_exe(), "demos", "--expert", a.expert or os.path.join(a.out, a.game, "dqn"),
+                                "--num", "10", "--out", demos, "--no-progress"])
         if code:
             raise SystemExit(f"otil demos failed ({code})")
     _launch_all(a, [(a.game, "otil")], 1)
@@ -151,6 +156,7 @@ def main() -> None:
     p.add_argument("phase", choices=["screen", "curves", "table"])
     p.add_argument("--games", nargs="+", default=GAMES, help="screen: the candidates")
     p.add_argument("--game", help="curves: the game the screen picked")
+    p.add_argument("--expert", help="curves: the demos' DQN expert (a run directory); none: train one under --out")
     p.add_argument("--frames", type=int, default=None, help="per run (default: screen 500000, curves 1000000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seed-frames", type=int, default=80_000)

@@ -109,3 +109,20 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
     logs = os.path.join(a.logs, "finger_spin", "otil_s1")
     assert sorted(os.listdir(logs)) == ["config.json", "eval.csv", "summary.json"]
     assert not os.path.exists(os.path.join(a.logs, "finger_spin", "otil_s0"))
+
+
+def test_the_atari_curves_take_demos_from_a_kept_expert_without_training_one(tmp_path, monkeypatch):
+    import argparse
+
+    atari = _script("atari", monkeypatch)
+    launched, called = [], []
+    monkeypatch.setattr(atari, "_launch_all", lambda a, runs, workers: launched.extend(runs))
+    monkeypatch.setattr(atari.subprocess, "call", lambda cmd: called.append(cmd) or 0)
+    a = argparse.Namespace(out=str(tmp_path), game="Freeway", expert="data/experts/Freeway")
+    atari.curves(a)
+    assert launched == [("Freeway", "otil")]
+    assert called[0][1:4] == ["demos", "--expert", "data/experts/Freeway"]
+    a.expert, launched[:], called[:] = None, [], []
+    atari.curves(a)
+    assert launched == [("Freeway", "dqn"), ("Freeway", "otil")]
+    assert called[0][3] == os.path.join(str(tmp_path), "Freeway", "dqn")
