@@ -23,7 +23,9 @@ It writes the per-run rows as CSV and a bar plot of the ratios. Rows already in 
 not under --out any more (a machine lost it, or it ran on another machine) are kept, so one CSV gathers
 the seeds of several sessions; a run under --out replaces its row. Each tabulated run's logs (config,
 eval and train CSVs, summary; no weights, replay or TensorBoard) are copied to --logs, so the curves
-can be drawn again (``otil report --runs``) once the run directories are gone.
+can be drawn again (``otil report --runs``) once the run directories are gone. The true reward does not
+depend on the demos or the method, so ``screen`` and ``confirm`` do not train a true-reward run again
+when the CSV (``--csv``: one per backbone setting) holds its row at the budget: ratios use that row.
 """
 
 from __future__ import annotations
@@ -118,7 +120,35 @@ def _launch(cmd: list[str], log: str) -> int:
         return subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
 
 
+def csv_rows(path: str) -> list[dict[str, Any]]:
+    """The rows of a table CSV (:func:`table`), cells as numbers; none if there is no such file."""
+    if not path or not os.path.exists(path):
+        return []
+    with open(path, newline="") as f:
+        return [{k: (v if k in ("task", "method") else _number(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def kept_true_returns(path: str, frames_of: dict[str, int]) -> dict[tuple[str, int], float]:
+    """(task name, seed) -> final return of the true-reward runs that the CSV at ``path`` holds at the budget.
+
+    A machine that lost its run directories keeps these rows, and the true reward does not depend on the
+    demos or the method, so a later session compares against them instead of training the run again. The
+    CSV is the same backbone's (one CSV per backbone setting, as ``--csv`` names it).
+    """
+    return {(r["task"], int(r["seed"])): float(r["final_return"]) for r in csv_rows(path)
+            if r["method"] == RL and r["task"] in frames_of and (r["frames"] or 0) >= frames_of[r["task"]]}
+
+
 def launch(a: argparse.Namespace, jobs: list[tuple[str, str, int]]) -> None:
+    kept = kept_true_returns(a.csv, {t.split(":", 1)[1]: a.frames or f for t, (f, _) in TASKS.items()})
+
+    def from_csv(task: str, method: str, seed: int) -> bool:  # a true-reward run the CSV holds and the disk lacks
+        return (method == RL and (task.split(":", 1)[1], seed) in kept
+                and not os.path.exists(os.path.join(run_dir(a.out, task, RL, seed), "summary.json")))
+
+    for t, m, s in filter(lambda j: from_csv(*j), jobs):
+        print(f"{t} rl seed {s}: {kept[t.split(':', 1)[1], s]:.1f} from {a.csv} (its run is not on disk)")
+    jobs = [j for j in jobs if not from_csv(*j)]
     todo = [(j, c) for j in jobs if (c := command(a, *j)) is not None]
     print(f"{len(jobs) - len(todo)} of {len(jobs)} runs finished; running {len(todo)}, {a.workers} at a time")
     with cf.ThreadPoolExecutor(a.workers) as pool:
@@ -162,7 +192,7 @@ def rows(a: argparse.Namespace) -> list[dict[str, Any]]:
             continue
         expert = float(np.mean(load_demos(os.path.join(ROOT, "data", "demos", f"{name}.npz")).meta["returns"]))
         runs = sorted(d for d in os.listdir(base) if os.path.exists(os.path.join(base, d, "summary.json")))
-        true = {}
+        true = {s: r for (t, s), r in kept_true_returns(getattr(a, "csv", ""), {name: frames}).items() if t == name}
         for d in runs:
             method, seed = d.rsplit("_s", 1)
             if method == RL:
@@ -217,13 +247,9 @@ def _number(text: str) -> int | float | None:
 
 def merged(rs: list[dict[str, Any]], path: str) -> list[dict[str, Any]]:
     """``rs`` and the rows of the CSV at ``path`` for runs that ``rs`` does not hold (same task, method, seed)."""
-    if not os.path.exists(path):
-        return rs
     key = lambda r: (r["task"], r["method"], int(r["seed"]))  # noqa: E731
     have = {key(r) for r in rs}
-    with open(path, newline="") as f:
-        old = [r for r in csv.DictReader(f) if key(r) not in have]
-    kept = [{k: (v if k in ("task", "method") else _number(v)) for k, v in r.items()} for r in old]
+    kept = [r for r in csv_rows(path) if key(r) not in have]
     if kept:
         print(f"kept {len(kept)} rows of {path} whose runs are not under the --out given")
     return sorted(rs + kept, key=key)

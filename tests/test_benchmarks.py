@@ -92,8 +92,9 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
         w.writerow(head)
         w.writerow(["finger_spin", "otil", 0, 300000, 507.0, 534.2, 0.949])  # an earlier session's, run gone
         w.writerow(["finger_spin", "otil", 1, 300000, 1.0, 2.0, 0.5])  # stale: its run is on disk again
-    for method, final in (("rl", 600.0), ("otil", 540.0)):
-        path = rewards.run_dir(a.out, "dmc:finger_spin", method, 1)
+        w.writerow(["finger_spin", "rl", 2, 300000, 500.0, 500.0, ""])  # the true reward of seed 2, run gone
+    for method, seed, final in (("rl", 1, 600.0), ("otil", 1, 540.0), ("otil", 2, 450.0)):
+        path = rewards.run_dir(a.out, "dmc:finger_spin", method, seed)
         _fake_run(path, frames=300_000)
         with open(os.path.join(path, "eval.csv"), "w") as f:
             f.write(f"frame,eval_return\n150000,100.0\n300000,{final}\n")
@@ -102,10 +103,19 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
     rewards.table(a)
     with open(a.csv, newline="") as f:
         got = {(r["method"], int(r["seed"])): r for r in csv.DictReader(f)}
-    assert sorted(got) == [("otil", 0), ("otil", 1), ("rl", 1)]
+    assert sorted(got) == [("otil", 0), ("otil", 1), ("otil", 2), ("rl", 1), ("rl", 2)]
     assert float(got[("otil", 0)]["ratio"]) == 0.949 and got[("otil", 0)]["frames_to_90"] == ""
     assert float(got[("otil", 1)]["ratio"]) == 0.9 and float(got[("otil", 1)]["final_return"]) == 540.0
-    assert "kept 1 rows" in capsys.readouterr().out
+    assert float(got[("otil", 2)]["ratio"]) == 0.9  # against the true-reward row the CSV kept
+    assert "kept 2 rows" in capsys.readouterr().out
+
+    # a later session: the CSV's true-reward row stands in for a run the disk lacks; nothing trains again
+    started = []
+    monkeypatch.setattr(rewards, "_launch", lambda cmd, log: started.append(cmd) or 0)
+    a.workers, a.hidden_dim, a.lr, a.seed_frames, a.backbone = 1, 256, 3e-4, 4000, None
+    rewards.launch(a, [("dmc:finger_spin", "rl", 2), ("dmc:finger_spin", "otil", 2), ("dmc:finger_spin", "rl", 3)])
+    assert "rl seed 2: 500.0 from" in capsys.readouterr().out
+    assert len(started) == 1 and started[0][started[0].index("--seed") + 1] == "3"
     logs = os.path.join(a.logs, "finger_spin", "otil_s1")
     assert sorted(os.listdir(logs)) == ["config.json", "eval.csv", "summary.json"]
     assert not os.path.exists(os.path.join(a.logs, "finger_spin", "otil_s0"))
