@@ -190,7 +190,9 @@ def load_checkpoint(out: str, config: LoopConfig, repeat: int) -> tuple[dict[str
     """
     ckpt_path = os.path.join(out, ckpt.CHECKPOINT)
     if not os.path.exists(ckpt_path):
-        raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume")
+        kept = (" (an expert kept without it, as the shipped ones and `otil export policy` keep them, cannot train "
+                "further: train a new run with --out)" if os.path.exists(os.path.join(out, "agent.pt")) else "")
+        raise FileNotFoundError(f"--resume: no {ckpt.CHECKPOINT} in {out}; nothing to resume{kept}")
     state = ckpt.load(ckpt_path)
     counters = state["counters"]
     reached = counters["step"] * repeat
