@@ -94,3 +94,18 @@ def test_docs_table_of_shipped_data_matches_the_files():
             assert expert.lower().startswith(made["expert_backbone"]), (path, expert, made["expert_backbone"])
         checked += 1
     assert checked == len(os.listdir(os.path.join(ROOT, "demos")))  # every shipped set has its row
+
+
+def test_shipped_freeway_expert_is_a_policy_only_dqn_that_crosses_the_road():
+    """data/experts/Freeway (issue 22): the 450k-frame DQN kept policy-only (6.7 MB, not 27 MB); its demos are
+    made on demand (``otil demos --expert data/experts/Freeway``). It scores about what pressing UP does (22)."""
+    from otil.train import checkpoint as ckpt
+    from otil.train.run import load_run
+
+    path = os.path.join(ROOT, "experts", "Freeway")
+    state = ckpt.load(os.path.join(path, "agent.pt"))
+    assert state["policy_only"] and set(state) == {"policy_only", "config", "rng", "q"}
+    agent, env, cfg = load_run(path, seed=123)
+    assert cfg["agent"] == "dqn" and cfg["args"]["frames"] == 450_000
+    env.reset(seed=123)
+    assert evaluate(env, agent, 1, 0) >= 18  # random play scores 0
