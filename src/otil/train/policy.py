@@ -29,10 +29,14 @@ AGENT = "agent.pt"
 COPIED = ("config.json", "eval.csv", "summary.json")
 
 
+def _missing(agent: Any, state: dict[str, Any]) -> list[str]:
+    """What acting needs (``agent.POLICY`` and the RNG) that ``state`` lacks."""
+    return [k for k in (*agent.POLICY, "rng") if k not in state]
+
+
 def policy_state(agent: Any, state: dict[str, Any]) -> dict[str, Any]:
     """The policy-only part of ``state`` (an ``agent.state_dict()``) for ``agent``'s kind."""
-    missing = [k for k in (*agent.POLICY, "rng") if k not in state]
-    if missing:
+    if missing := _missing(agent, state):
         raise ckpt.CheckpointError(f"this agent file has no {', '.join(missing)}: not a {type(agent).__name__} "
                                    "agent.pt")
     return {"policy_only": True, "config": state.get("config"), "rng": state["rng"],
@@ -44,8 +48,7 @@ def load_agent_state(agent: Any, state: dict[str, Any]) -> None:
     if not state.get("policy_only"):
         agent.load_state_dict(state)
         return
-    missing = [k for k in (*agent.POLICY, "rng") if k not in state]
-    if missing:
+    if missing := _missing(agent, state):
         raise ckpt.CheckpointError(f"policy-only agent.pt without {', '.join(missing)}: not a "
                                    f"{type(agent).__name__} policy")
     for k in agent.POLICY:
