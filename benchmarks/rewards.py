@@ -53,7 +53,8 @@ TASKS = {"dmc:cartpole_swingup": (100_000, 8), "dmc:walker_walk": (300_000, 2), 
 PAPER = ["otil", "pwil", "sil", "gwil", "gdtw", "dac"]
 NEWER = ["temporal_ot", "orca", "min_distance", "segment_matching"]
 #: the paper's presets with one new part: reward magnitude (issue 21, item 2) and PWIL as its official code (item 3)
-VARIANTS = ["otil:reward_norm=per_step", "otil:reward_norm=auto", "pwil:subsample_offset=random"]
+VARIANTS = ["otil:reward_norm=per_step", "otil:reward_norm=auto", "otil:reward_norm=running",
+            "pwil:subsample_offset=random"]
 RL = "rl"  # the true-reward run
 
 
