@@ -58,7 +58,8 @@ bench-sweep: setup
 
 # Remake the shipped experts and demonstration sets: cartpole_swingup (about 30 min on 2 CPU cores),
 # walker_walk (DDPG, 300k frames: about 25 min on one core), cheetah_run (DDPG, 1M frames: about 2 h on one core)
-# finger_spin (DDPG, 500k frames: about 40 min on one core alone, 82 min beside other runs) and Freeway's DQN
+# finger_spin (DDPG with DrQ-v2's noise schedule for easy tasks, 500k frames: 56 min on one core beside
+# other runs) and Freeway's DQN
 # (450k frames: about 40 min on one core).
 # Walker and cheetah demos are states only (with frames they would be 27 and 15 MB); 'otil demos --pixels'
 # records the frames on demand. data/demos/walker_walk_sac765.npz and cheetah_run_sac690.npz are the earlier
@@ -70,7 +71,7 @@ demos: setup
 	$(BIN)/otil expert --env dmc:cheetah_run --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
 	  --frames 1000000 --seeds 0 --out experts/cheetah_run --no-progress
 	$(BIN)/otil expert --env dmc:finger_spin --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
-	  --frames 500000 --seeds 0 --out experts/finger_spin --no-progress
+	  --agent std_schedule_steps=100000 --frames 500000 --seeds 0 --out experts/finger_spin --no-progress
 	$(BIN)/otil rl --env atari:Freeway --frames 450000 --seed-frames 80000 --agent eps_frames=250000 \
 	  --eval-every 100000 --eval-episodes 3 --checkpoint-every 500000 --seed 0 --out experts/Freeway --no-progress
 	$(BIN)/otil export policy --run experts/Freeway --out data/experts/Freeway --overwrite  # its demos: 8 MB, made on demand

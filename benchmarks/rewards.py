@@ -8,7 +8,7 @@ Run (each phase restarts where it stopped: finished runs are skipped, stopped on
 
 Tasks and budgets (issue 21): cartpole_swingup 100k frames at action repeat 8,
 walker_walk 300k and cheetah_run 500k at repeat 2; finger_spin, the fourth task
-with shipped demos, 300k at repeat 2; demos from data/demos. The
+with shipped demos, 300k at repeat 2; demos from data/demos (or ``--demos TASK=FILE``). The
 backbone is the same for every method and for the true-reward run beside them
 (``otil rl``, same seed): SAC, hidden 256, lr 3e-4, 4000 seed frames (or
 ``--backbone ddpg``). Each run is its own process at one thread
@@ -88,6 +88,12 @@ def done(path: str, frames: int) -> bool:
     return not summary.get("interrupted") and int(summary.get("frames", 0)) >= frames
 
 
+def demos_file(a: argparse.Namespace, task: str) -> str:
+    """The demo set of ``task``: the one ``--demos TASK=FILE`` names, else ``data/demos/<task>.npz``."""
+    given = dict(d.split("=", 1) for d in getattr(a, "demos", None) or [])
+    return given.get(task) or os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+
+
 def command(a: argparse.Namespace, task: str, method: str, seed: int) -> list[str] | None:
     """The otil command that starts, resumes or skips (None) one run."""
     path = run_dir(a.out, task, method, seed)
@@ -107,7 +113,7 @@ def command(a: argparse.Namespace, task: str, method: str, seed: int) -> list[st
         cmd += ["--backbone", a.backbone]
     cmd += ["--action-repeat", str(repeat)]
     if method != RL:
-        cmd += [*variant_flags(method), "--demos", os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")]
+        cmd += [*variant_flags(method), "--demos", demos_file(a, task)]
     if os.path.isdir(path) and os.listdir(path):
         cmd.append("--overwrite")  # a run that died before its first checkpoint
     return cmd
@@ -191,7 +197,7 @@ def rows(a: argparse.Namespace) -> list[dict[str, Any]]:
         base = os.path.join(a.out, name)
         if not os.path.isdir(base):
             continue
-        expert = float(np.mean(load_demos(os.path.join(ROOT, "data", "demos", f"{name}.npz")).meta["returns"]))
+        expert = float(np.mean(load_demos(demos_file(a, task)).meta["returns"]))
         runs = sorted(d for d in os.listdir(base) if os.path.exists(os.path.join(base, d, "summary.json")))
         true = {s: r for (t, s), r in kept_true_returns(getattr(a, "csv", ""), {name: frames}).items() if t == name}
         for d in runs:
@@ -326,12 +332,17 @@ def main() -> None:
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--seed-frames", type=int, default=4000)
     p.add_argument("--backbone", choices=["sac", "ddpg"], default=None)
+    p.add_argument("--demos", nargs="+", default=None, metavar="TASK=FILE",
+                   help="demo sets other than data/demos/<task>.npz, e.g. "
+                        "dmc:finger_spin=data/demos/finger_spin_ddpg780.npz (the set of the finger rows of 2026-12-18)")
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "rewards"))
     p.add_argument("--csv", default=os.path.join(ROOT, "docs", "results", "rewards_runs.csv"))
     p.add_argument("--plot", default=os.path.join(ROOT, "docs", "results", "rewards.png"))
     p.add_argument("--logs", default=os.path.join(ROOT, "docs", "results", "run_logs", "rewards"),
                    help="table: copy each run's logs (config, CSVs, summary) here; '' for none")
     a = p.parse_args()
+    if any("=" not in d or d.startswith("=") or d.endswith("=") for d in a.demos or []):
+        p.error("--demos takes TASK=FILE pairs, e.g. dmc:finger_spin=data/demos/finger_spin_ddpg780.npz")
     if a.phase == "table":
         return table(a)
     if a.phase == "confirm" and not a.methods:

@@ -56,6 +56,10 @@ def test_the_long_benchmarks_skip_finished_runs_and_train_shorter_ones_on(tmp_pa
     path = rewards.run_dir(a.out, task, "otil", 0)
     fresh = rewards.command(a, task, "otil", 0)
     assert fresh[1:3] == ["train", "--env"] and fresh[fresh.index("--frames") + 1] == str(budget)
+    assert fresh[fresh.index("--demos") + 1].endswith(os.path.join("data", "demos", "walker_walk.npz"))
+    a.demos = [f"{task}=old.npz", "dmc:cheetah_run=other.npz"]  # --demos TASK=FILE: an earlier set
+    assert rewards.command(a, task, "otil", 0)[fresh.index("--demos") + 1] == "old.npz"
+    assert "--demos" not in rewards.command(a, task, "rl", 0)  # the true reward needs none
     _fake_run(path, frames=budget)
     assert rewards.command(a, task, "otil", 0) is None
     _fake_run(path, frames=budget // 3, checkpoint=True)

@@ -12,7 +12,7 @@ ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "data")
 DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
 WALKER_MIN = 900  # issue 23: the DDPG expert of 2026-12-17 (965 at 300k frames), demos 950-989
 CHEETAH_MIN = 750  # issue 23: the DDPG expert of 2026-12-17 (821 at 1M frames), demos 795-827
-FINGER_MIN = 740  # the DDPG expert of 2026-12-18 (780 at 500k frames), demos 748-786; issue 23's target, 800, not yet
+FINGER_MIN = 780  # issue 23: the DDPG expert of 2026-12-18 (821 at 500k frames), demos 788-837 (mean 817: target 800)
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -49,9 +49,11 @@ def test_shipped_cheetah_demos_are_states_of_their_expert():
 def test_shipped_finger_demos_are_states_of_their_expert():
     d = load_demos(os.path.join(ROOT, "demos", "finger_spin.npz"), obs="states", env_id="dmc:finger_spin")
     assert len(d) == 10 and d.observations[0].shape == (501, 9)
-    assert d.returns.min() >= FINGER_MIN
+    assert d.returns.min() >= FINGER_MIN and d.returns.mean() >= 800  # issue 23's target is the demos' mean
     made = d.meta["made_by"]
     assert made["expert_backbone"] == "ddpg" and made["expert_frames"] == 500_000
+    old = load_demos(os.path.join(ROOT, "demos", "finger_spin_ddpg780.npz"), obs="states", env_id="dmc:finger_spin")
+    assert len(old) == 10 and 740 < old.returns.mean() < 790  # the earlier benchmarks' demos, kept to rerun them
 
 
 # the cartpole expert meets issue 3's goal (800), walker and cheetah issue 23's (900 and 750)
