@@ -30,6 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from otil.experiments.report import find_runs, report  # noqa: E402
 from otil.experiments.sweep import sweep  # noqa: E402
+from rewards import check_demos, demo_pairs, demos_file  # noqa: E402  (--demos TASK=FILE, shared with rewards.py)
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
@@ -57,18 +58,16 @@ def main() -> None:
     print(f"# imitation benchmark, {date.today()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(f"backbone {(a.backbone or 'sac').upper()} {agent}, action repeat {a.action_repeat or 'default'}, {a.frames} frames, seeds {a.seeds}\n")
-    if any("=" not in d or d.startswith("=") or d.endswith("=") for d in a.demos or []):
-        p.error("--demos takes TASK=FILE pairs, e.g. dmc:cheetah_run=data/demos/cheetah_run_sac690.npz")
-    given = dict(d.split("=", 1) for d in a.demos or [])
+    check_demos(p, a.demos, "dmc:cheetah_run=data/demos/cheetah_run_sac690.npz")
     tasks = []
     for task in a.tasks:
-        demos = given.get(task) or os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+        demos = demos_file(a, task)
         if os.path.exists(demos):
             tasks.append(task)
         else:
             print(f"skip {task}: no demos at {demos} (make them with otil expert + otil demos)")
     # one sweep cell per (task, method, seed); finished cells are skipped, interrupted ones resume
-    sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames, demos=given or None,
+    sweep(a.out, grid={"env_id": tasks, "method": a.methods, "seed": a.seeds}, frames=a.frames, demos=demo_pairs(a) or None,
           defaults={"eval_every": a.eval_every, "eval_episodes": 5, "checkpoint_every": a.frames // 4,
                     "action_repeat": a.action_repeat, "agent_overrides": agent, "backbone": a.backbone},
           workers=a.workers, progress=False)

@@ -88,10 +88,20 @@ def done(path: str, frames: int) -> bool:
     return not summary.get("interrupted") and int(summary.get("frames", 0)) >= frames
 
 
+def demo_pairs(a: argparse.Namespace) -> dict[str, str]:
+    """``--demos TASK=FILE ...`` as {task: file} (none given: empty)."""
+    return dict(d.split("=", 1) for d in getattr(a, "demos", None) or [])
+
+
 def demos_file(a: argparse.Namespace, task: str) -> str:
     """The demo set of ``task``: the one ``--demos TASK=FILE`` names, else ``data/demos/<task>.npz``."""
-    given = dict(d.split("=", 1) for d in getattr(a, "demos", None) or [])
-    return given.get(task) or os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+    return demo_pairs(a).get(task) or os.path.join(ROOT, "data", "demos", f"{task.split(':', 1)[1]}.npz")
+
+
+def check_demos(p: argparse.ArgumentParser, pairs: list[str] | None, example: str) -> None:
+    """Refuse ``--demos`` values that are not ``TASK=FILE`` pairs (``p.error``: exit 2, the usage)."""
+    if any("=" not in d or d.startswith("=") or d.endswith("=") for d in pairs or []):
+        p.error(f"--demos takes TASK=FILE pairs, e.g. {example}")
 
 
 def command(a: argparse.Namespace, task: str, method: str, seed: int) -> list[str] | None:
@@ -341,8 +351,7 @@ def main() -> None:
     p.add_argument("--logs", default=os.path.join(ROOT, "docs", "results", "run_logs", "rewards"),
                    help="table: copy each run's logs (config, CSVs, summary) here; '' for none")
     a = p.parse_args()
-    if any("=" not in d or d.startswith("=") or d.endswith("=") for d in a.demos or []):
-        p.error("--demos takes TASK=FILE pairs, e.g. dmc:finger_spin=data/demos/finger_spin_ddpg780.npz")
+    check_demos(p, a.demos, "dmc:finger_spin=data/demos/finger_spin_ddpg780.npz")
     if a.phase == "table":
         return table(a)
     if a.phase == "confirm" and not a.methods:
