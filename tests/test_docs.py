@@ -49,3 +49,28 @@ def test_the_tutorials_python_blocks_run_in_order(tmp_path, monkeypatch):
         exec(compile(block, "docs/tutorial.md", "exec"), scope)
     assert len(scope["demos"]) == 10 and scope["rewards"].shape == (200,)
     assert scope["demos"].returns.mean() > -400  # the toy controller swings the pendulum up
+
+
+def _image_links() -> set[str]:
+    """The local images that README.md and docs/**/*.md show, as paths relative to the repository."""
+    import glob
+    import re
+
+    links = set()
+    for md in [os.path.join(ROOT, "README.md"), *glob.glob(os.path.join(ROOT, "docs", "**", "*.md"), recursive=True)]:
+        for link in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", open(md).read()):
+            if not link.startswith(("http://", "https://")):
+                links.add(os.path.relpath(os.path.normpath(os.path.join(os.path.dirname(md), link)), ROOT))
+    return links
+
+
+def test_every_shipped_plot_is_shown_and_every_shown_plot_exists():
+    """A PNG under docs/results that no page shows is a stale plot nobody redraws (issue 20); a link to a
+    missing one is a hole in the page."""
+    import glob
+
+    shown = _image_links()
+    missing = sorted(p for p in shown if not os.path.exists(os.path.join(ROOT, p)))
+    assert not missing, f"pages show images that do not exist: {missing}"
+    shipped = {os.path.relpath(p, ROOT) for p in glob.glob(os.path.join(ROOT, "docs", "results", "**", "*.png"), recursive=True)}
+    assert not sorted(shipped - shown), f"PNGs under docs/results that no page shows: {sorted(shipped - shown)}"
