@@ -44,6 +44,8 @@ def test_parse_variant():
         parse_variant("ot,cost=cosine")
     with pytest.raises(RescoreError, match="'colour=red' is not key=value with key one of preprocessor"):
         parse_variant("otil,colour=red")
+    with pytest.raises(RescoreError, match=r"'auto scale=otil' is not key=value .*\(a LABEL may not contain ','\)"):
+        parse_variant("otil, auto scale=otil,reward_norm=auto")
     with pytest.raises(RescoreError, match="top_k must be a int, got 'three'"):
         parse_variant("otil,top_k=three")
 

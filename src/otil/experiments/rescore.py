@@ -88,7 +88,9 @@ def parse_variant(text: str) -> Variant:
         key, sep, value = pair.partition("=")
         key = key.strip().replace("-", "_")
         if not sep or key not in OVERRIDE_TYPES:
-            raise RescoreError(f"variant {text!r}: {pair!r} is not key=value with key one of {', '.join(OVERRIDE_TYPES)}")
+            hint = " (a LABEL may not contain ',')" if value.strip() in (*PRESETS, "dac") else ""
+            raise RescoreError(f"variant {text!r}: {pair!r} is not key=value with key one of "
+                               f"{', '.join(OVERRIDE_TYPES)}{hint}")
         try:
             overrides[key] = OVERRIDE_TYPES[key](value.strip())
         except ValueError as exc:
