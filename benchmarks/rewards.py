@@ -52,8 +52,9 @@ TASKS = {"dmc:cartpole_swingup": (100_000, 8), "dmc:walker_walk": (300_000, 2), 
          "dmc:finger_spin": (300_000, 2)}
 PAPER = ["otil", "pwil", "sil", "gwil", "gdtw", "dac"]
 NEWER = ["temporal_ot", "orca", "min_distance", "segment_matching"]
-#: the paper's presets with one new part: reward magnitude (issue 21, item 2) and PWIL as its official code (item 3)
-VARIANTS = ["otil:reward_norm=per_step", "otil:reward_norm=auto", "otil:reward_norm=running",
+#: the paper's presets with one new part: reward magnitude (issue 21, item 2), PWIL as its official code (item 3)
+#: and OTIL with Figure 12's exp squashing (per-step rewards of order one, like PWIL's)
+VARIANTS = ["otil:reward_norm=per_step", "otil:reward_norm=auto", "otil:reward_norm=running", "otil:squash=exp",
             "pwil:subsample_offset=random"]
 RL = "rl"  # the true-reward run
 
