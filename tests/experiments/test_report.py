@@ -87,6 +87,9 @@ def test_runs_of_one_method_with_different_overrides_are_not_averaged_together(t
     _override_run(tmp_path / "f" / "s0", 0, agent=shared, backbone="ddpg")
     assert sorted(r.method for r in find_runs([str(tmp_path / d) for d in "def"])) == [
         "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0001", "otil [ddpg] lr=0.0003"]
+    # a lone run with a rewarder override is labelled with it, beside nothing to tell it apart from
+    _override_run(tmp_path / "g" / "s0", 0, agent=shared, reward={"reward_norm": "auto"})
+    assert [r.method for r in find_runs([str(tmp_path / "g")])] == ["otil reward_norm=auto"]
 
 
 def test_a_report_of_runs_lists_the_commands_that_made_them(tmp_path):

@@ -68,7 +68,9 @@ def find_runs(paths: list[str]) -> list[Run]:
 def _tell_apart(runs: list[Run]) -> list[Run]:
     """Runs of one task and method that were trained with different overrides (an ablation next to the
     defaults, two learning rates) would be averaged into one curve: label each with the settings that
-    differ within its group, e.g. ``otil [ddpg] cost=euclidean,eps=0.1``. Settings all runs share stay out."""
+    differ within its group, e.g. ``otil [ddpg] cost=euclidean,eps=0.1``. Backbone settings all runs share
+    stay out; rewarder overrides are always shown, since they change the method (a lone run of
+    ``otil reward_norm=auto`` is not the paper's OTIL)."""
     groups: dict[tuple[str, str], list[int]] = defaultdict(list)
     for i, r in enumerate(runs):
         if not r.labelled:
@@ -77,8 +79,8 @@ def _tell_apart(runs: list[Run]) -> list[Run]:
     for members in groups.values():
         settings = [dict(runs[i].settings) for i in members]
         keys = sorted({k for s in settings for k in s})
-        differ = [k for k in keys if len({s.get(k) for s in settings}) > 1]
-        rewarder_keys = {k for k in keys if not k.startswith("agent.")}
+        rewarder_keys = {k for k in keys if not k.startswith("agent.") and k != "action_repeat"}
+        differ = [k for k in keys if k in rewarder_keys or len({s.get(k) for s in settings}) > 1]
         for i, s in zip(members, settings):
             shown = ",".join(f"{_setting_name(k, rewarder_keys)}={s[k]}" for k in differ if k in s)
             if shown:
