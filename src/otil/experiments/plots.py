@@ -22,6 +22,19 @@ def _frames_tick(x: float, _pos: int) -> str:
 
 def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
     """Figure 4-6 style: one panel per task, mean return with a 90% band per method, expert as a dashed line."""
+    import matplotlib.pyplot as plt
+
+    fig = curves_figure(runs, title=title)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    fig.savefig(path, dpi=120, bbox_inches="tight", bbox_extra_artists=legends)  # the canvas grows to hold them
+    plt.close(fig)
+    return path
+
+
+def curves_figure(runs: list[Run], *, title: str | None = None) -> Any:
+    """The figure of :func:`plot_curves`. Each panel's legend sits under its x label and is left out of
+    the layout, so a long legend (ten methods) neither covers a curve nor squashes the panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -49,15 +62,13 @@ def plot_curves(runs: list[Run], path: str, *, title: str | None = None) -> str:
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_tick))
         ax.set_ylabel(f"episode return (true)\nband: {CI_NOTE}", fontsize=9)
         long = max(len(label) for label in ax.get_legend_handles_labels()[1]) > 28
-        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1 if long else 2,
-                  frameon=False)  # under the panel: a legend never covers a curve
+        legend = ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=1 if long else 2,
+                           frameon=False)  # under the panel and its x label: a legend never covers a curve
+        legend.set_in_layout(False)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return fig
 
 
 def plot_normalized(runs: list[Run], path: str) -> str:
