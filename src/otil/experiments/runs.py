@@ -80,9 +80,9 @@ def _tell_apart(runs: list[Run]) -> list[Run]:
         settings = [dict(runs[i].settings) for i in members]
         keys = sorted({k for s in settings for k in s})
         rewarder_keys = {k for k in keys if not k.startswith("agent.") and k != "action_repeat"}
-        differ = [k for k in keys if k in rewarder_keys or len({s.get(k) for s in settings}) > 1]
+        labelled_by = [k for k in keys if k in rewarder_keys or len({s.get(k) for s in settings}) > 1]
         for i, s in zip(members, settings):
-            shown = ",".join(f"{_setting_name(k, rewarder_keys)}={s[k]}" for k in differ if k in s)
+            shown = ",".join(f"{_setting_name(k, rewarder_keys)}={s[k]}" for k in labelled_by if k in s)
             if shown:
                 out[i] = dataclasses.replace(runs[i], method=f"{runs[i].method} {shown}")
     return out
