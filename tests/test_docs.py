@@ -73,4 +73,5 @@ def test_every_shipped_plot_is_shown_and_every_shown_plot_exists():
     missing = sorted(p for p in shown if not os.path.exists(os.path.join(ROOT, p)))
     assert not missing, f"pages show images that do not exist: {missing}"
     shipped = {os.path.relpath(p, ROOT) for p in glob.glob(os.path.join(ROOT, "docs", "results", "**", "*.png"), recursive=True)}
-    assert not sorted(shipped - shown), f"PNGs under docs/results that no page shows: {sorted(shipped - shown)}"
+    orphans = sorted(shipped - shown)
+    assert not orphans, f"PNGs under docs/results that no page shows: {orphans}"
