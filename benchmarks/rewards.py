@@ -264,13 +264,22 @@ def _number(text: str) -> int | float | None:
 
 
 def merged(rs: list[dict[str, Any]], path: str) -> list[dict[str, Any]]:
-    """``rs`` and the rows of the CSV at ``path`` for runs that ``rs`` does not hold (same task, method, seed)."""
+    """``rs`` and the rows of the CSV at ``path`` for runs that ``rs`` does not hold (same task, method, seed),
+    each ratio against the true-reward row of its own seed where the result holds one."""
     key = lambda r: (r["task"], r["method"], int(r["seed"]))  # noqa: E731
     have = {key(r) for r in rs}
     kept = [r for r in csv_rows(path) if key(r) not in have]
     if kept:
         print(f"kept {len(kept)} rows of {path} whose runs are not under the --out given")
-    return sorted(rs + kept, key=key)
+    out = sorted(rs + kept, key=key)
+    # a kept row's ratio was taken against the true-reward runs of its day: take it again against the
+    # same-seed true-reward row the table holds now (a later session may have run or replaced it)
+    true = {(r["task"], int(r["seed"])): r["final_return"] for r in out if r["method"] == RL}
+    for r in out:
+        t = true.get((r["task"], int(r["seed"])))
+        if r["method"] != RL and t and t != r.get("true_reward_return"):  # (equal: keep the unrounded ratio)
+            r["true_reward_return"], r["ratio"] = t, round(r["final_return"] / t, 3)
+    return out
 
 
 def table(a: argparse.Namespace) -> None:

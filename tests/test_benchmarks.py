@@ -97,6 +97,8 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
         w.writerow(["finger_spin", "otil", 0, 300000, 507.0, 534.2, 0.949])  # an earlier session's, run gone
         w.writerow(["finger_spin", "otil", 1, 300000, 1.0, 2.0, 0.5])  # stale: its run is on disk again
         w.writerow(["finger_spin", "rl", 2, 300000, 500.0, 500.0, ""])  # the true reward of seed 2, run gone
+        # taken against seed 2's true reward of its day (400): the table holds seed 2's row now (500)
+        w.writerow(["finger_spin", "sil", 2, 300000, 300.0, 400.0, 0.75])
     for method, seed, final in (("rl", 1, 600.0), ("otil", 1, 540.0), ("otil", 2, 450.0)):
         path = rewards.run_dir(a.out, "dmc:finger_spin", method, seed)
         _fake_run(path, frames=300_000)
@@ -107,11 +109,12 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
     rewards.table(a)
     with open(a.csv, newline="") as f:
         got = {(r["method"], int(r["seed"])): r for r in csv.DictReader(f)}
-    assert sorted(got) == [("otil", 0), ("otil", 1), ("otil", 2), ("rl", 1), ("rl", 2)]
+    assert sorted(got) == [("otil", 0), ("otil", 1), ("otil", 2), ("rl", 1), ("rl", 2), ("sil", 2)]
+    assert float(got[("sil", 2)]["ratio"]) == 0.6 and float(got[("sil", 2)]["true_reward_return"]) == 500.0
     assert float(got[("otil", 0)]["ratio"]) == 0.949 and got[("otil", 0)]["frames_to_90"] == ""
     assert float(got[("otil", 1)]["ratio"]) == 0.9 and float(got[("otil", 1)]["final_return"]) == 540.0
     assert float(got[("otil", 2)]["ratio"]) == 0.9  # against the true-reward row the CSV kept
-    assert "kept 2 rows" in capsys.readouterr().out
+    assert "kept 3 rows" in capsys.readouterr().out
 
     # a later session: the CSV's true-reward row stands in for a run the disk lacks; nothing trains again
     started = []
