@@ -313,30 +313,41 @@ def table(a: argparse.Namespace) -> None:
         print(f"plot: {a.plot}")
 
 
+def plotted(rs: list[dict[str, Any]]) -> list[str]:
+    """The methods of ``rs`` a plot shows: the named ones in their order, then every other variant (a try)."""
+    named = PAPER + NEWER + [v.replace(":", "-") for v in VARIANTS]
+    return [m for m in named if any(r["method"] == m for r in rs)] + sorted({r["method"] for r in rs} - set(named) - {RL})
+
+
 def plot(rs: list[dict[str, Any]], path: str) -> None:
+    """One panel per task, a horizontal bar per method the task has rows of (long variant names fit)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tasks = sorted({r["task"] for r in rs})
-    methods = [m for m in PAPER + NEWER + [v.replace(":", "-") for v in VARIANTS] if any(r["method"] == m for r in rs)]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(max(7.0, 4.5 * len(tasks)), 4.4), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
+    per_task = {t: plotted([r for r in rs if r["task"] == t]) for t in tasks}
+    fig, axes = plt.subplots(len(tasks), 1, figsize=(8.0, sum(1.0 + 0.22 * len(m) for m in per_task.values()) + 0.8),
+                             squeeze=False, gridspec_kw={"height_ratios": [max(len(m), 1) + 3 for m in per_task.values()]})
+    for ax, task in zip(axes[:, 0], tasks):
+        methods = per_task[task]
         vals = [[r["ratio"] for r in rs if r["task"] == task and r["method"] == m and r["ratio"] is not None]
                 for m in methods]
-        means = [np.mean(v) if v else np.nan for v in vals]
-        ax.bar(range(len(methods)), means, color=["C0" if m in PAPER else "C2" if m in NEWER else "C1" for m in methods])
-        for i, v in enumerate(vals):
-            ax.scatter([i] * len(v), v, color="k", s=8, zorder=3)
-        ax.axhline(0.9, color="C3", lw=1, ls="--")
-        ax.set_xticks(range(len(methods)), methods, rotation=60, ha="right", fontsize=8)
+        y = np.arange(len(methods))[::-1]
+        ax.barh(y, [np.mean(v) if v else np.nan for v in vals], height=0.7,
+                color=["C0" if m in PAPER else "C2" if m in NEWER else "C1" for m in methods])
+        for yi, v in zip(y, vals):
+            ax.scatter(v, [yi] * len(v), color="k", s=8, zorder=3)
+        ax.axvline(0.9, color="C3", lw=1, ls="--")
+        ax.set_yticks(y, [f"{m} ({len(v)})" for m, v in zip(methods, vals)], fontsize=7)
+        ax.set_ylim(-0.7, len(methods) - 0.3)
         ax.set_title(task, fontsize=10)
-        ax.set_ylabel("final return / true-reward return")
-    fig.text(0.5, 0.01, "bars: mean over seeds (dots: seeds). Blue: the paper's presets and DAC; green: newer presets;\n"
-             "orange: a paper preset with one new part. Dashed: the goal, 0.9 of the true-reward run.",
-             ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+        ax.set_xlabel("final return / true-reward return (same seed)", fontsize=8)
+    fig.text(0.5, 0.005, "bars: mean over seeds (dots: seeds; in brackets: how many). Blue: the paper's presets and DAC;\n"
+             "green: newer presets; orange: a paper preset with overrides. Dashed: the goal, 0.9 of the true-reward run.",
+             ha="center", va="bottom", fontsize=8)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(path, dpi=120)
 
 
