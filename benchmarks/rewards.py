@@ -53,9 +53,10 @@ TASKS = {"dmc:cartpole_swingup": (100_000, 8), "dmc:walker_walk": (300_000, 2), 
 PAPER = ["otil", "pwil", "sil", "gwil", "gdtw", "dac"]
 NEWER = ["temporal_ot", "orca", "min_distance", "segment_matching"]
 #: the paper's presets with one new part: reward magnitude (issue 21, item 2), PWIL as its official code (item 3)
-#: and OTIL with Figure 12's exp squashing (per-step rewards of order one, like PWIL's)
+#: OTIL with Figure 12's exp squashing (per-step rewards of order one, like PWIL's) and with three times
+#: Table 2's reward scale (the scale that closed cartpole's gap at lr 3e-4, docs/benchmarks.md)
 VARIANTS = ["otil:reward_norm=per_step", "otil:reward_norm=auto", "otil:reward_norm=running", "otil:squash=exp",
-            "pwil:subsample_offset=random"]
+            "otil:scale=30", "pwil:subsample_offset=random"]
 RL = "rl"  # the true-reward run
 
 

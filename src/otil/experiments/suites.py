@@ -91,6 +91,7 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           (*(Variant(m, m) for m in ("otil", "pwil", "sil", "gwil", "gdtw", "dac", "temporal_ot", "orca", "min_distance",
                                      "segment_matching")),
            Variant("otil per-step", "otil", {"reward_norm": "per_step"}), Variant("otil auto", "otil", {"reward_norm": "auto"}),
+           Variant("otil scale 30", "otil", {"scale": 30.0}),
            Variant("pwil official", "pwil", {"subsample_offset": "random"})), 3),
 )}
 
