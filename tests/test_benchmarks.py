@@ -116,7 +116,9 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
     assert float(got[("otil", 2)]["ratio"]) == 0.9  # against the true-reward row the CSV kept
     assert "kept 3 rows" in capsys.readouterr().out
     assert rewards.plotted(rewards.csv_rows(a.csv)) == ["otil", "sil"]  # every method but the true reward
-    assert rewards.plotted([{"method": m} for m in ("otil-scale=30", "rl", "dac", "otil")]) == ["otil", "dac", "otil-scale=30"]
+    # a try outside the named variants (otil-top_k=1) comes after them, not dropped
+    assert rewards.plotted([{"method": m} for m in ("otil-top_k=1", "rl", "otil-scale=30", "dac", "otil")]) == \
+        ["otil", "dac", "otil-scale=30", "otil-top_k=1"]
 
     # a later session: the CSV's true-reward row stands in for a run the disk lacks; nothing trains again
     started = []
