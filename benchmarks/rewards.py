@@ -310,7 +310,8 @@ def table(a: argparse.Namespace) -> None:
               f"{fmt(mean('spearman_late'))} | {fmt(mean('rewarder_share'), '{:.1%}')} |")
     print(f"\nrows: {a.csv}")
     if a.plot:
-        plot(rs, a.plot)
+        also = [(label, csv_rows(path)) for label, path in (pair.split("=", 1) for pair in a.plot_also or [])]
+        plot(rs, a.plot, also=also)
         print(f"plot: {a.plot}")
 
 
@@ -320,21 +321,27 @@ def plotted(rs: list[dict[str, Any]]) -> list[str]:
     return [m for m in named if any(r["method"] == m for r in rs)] + sorted({r["method"] for r in rs} - set(named) - {RL})
 
 
-def plot(rs: list[dict[str, Any]], path: str) -> None:
-    """One panel per task, a horizontal bar per method the task has rows of (long variant names fit)."""
+def panels(rs: list[dict[str, Any]], also: list[tuple[str, list[dict[str, Any]]]] = ()
+           ) -> list[tuple[str, list[dict[str, Any]]]]:
+    """The plot's panels, (title, rows): one per task of ``rs``, then one per task of each labelled extra table."""
+    out = [(t, [r for r in rs if r["task"] == t]) for t in sorted({r["task"] for r in rs})]
+    for label, extra in also:
+        out += [(f"{t}, {label}", [r for r in extra if r["task"] == t]) for t in sorted({r["task"] for r in extra})]
+    return out
+
+
+def plot(rs: list[dict[str, Any]], path: str, also: list[tuple[str, list[dict[str, Any]]]] = ()) -> None:
+    """One panel per task (:func:`panels`), a horizontal bar per method the task has rows of (long names fit)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tasks = sorted({r["task"] for r in rs})
-    per_task = {t: plotted([r for r in rs if r["task"] == t]) for t in tasks}
-    fig, axes = plt.subplots(len(tasks), 1, figsize=(8.0, sum(1.0 + 0.22 * len(m) for m in per_task.values()) + 0.8),
-                             squeeze=False, gridspec_kw={"height_ratios": [max(len(m), 1) + 3 for m in per_task.values()]})
-    for ax, task in zip(axes[:, 0], tasks):
-        methods = per_task[task]
-        vals = [[r["ratio"] for r in rs if r["task"] == task and r["method"] == m and r["ratio"] is not None]
-                for m in methods]
+    shown = [(title, g, plotted(g)) for title, g in panels(rs, also)]
+    fig, axes = plt.subplots(len(shown), 1, figsize=(8.0, sum(1.0 + 0.22 * len(m) for _, _, m in shown) + 0.8),
+                             squeeze=False, gridspec_kw={"height_ratios": [max(len(m), 1) + 3 for _, _, m in shown]})
+    for ax, (title, g, methods) in zip(axes[:, 0], shown):
+        vals = [[r["ratio"] for r in g if r["method"] == m and r["ratio"] is not None] for m in methods]
         y = np.arange(len(methods))[::-1]
         ax.barh(y, [np.mean(v) if v else np.nan for v in vals], height=0.7,
                 color=["C0" if m in PAPER else "C2" if m in NEWER else "C1" for m in methods])
@@ -343,7 +350,7 @@ def plot(rs: list[dict[str, Any]], path: str) -> None:
         ax.axvline(0.9, color="C3", lw=1, ls="--")
         ax.set_yticks(y, [f"{m} ({len(v)})" for m, v in zip(methods, vals)], fontsize=7)
         ax.set_ylim(-0.7, len(methods) - 0.3)
-        ax.set_title(task, fontsize=10)
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("final return / true-reward return (same seed)", fontsize=8)
     fig.text(0.5, 0.005, "bars: mean over seeds (dots: seeds; in brackets: how many). Blue: the paper's presets and DAC;\n"
              "green: newer presets; orange: a paper preset with overrides. Dashed: the goal, 0.9 of the true-reward run.",
@@ -370,10 +377,19 @@ def main() -> None:
     p.add_argument("--out", default=os.path.join(ROOT, "benchmarks", "out", "rewards"))
     p.add_argument("--csv", default=os.path.join(ROOT, "docs", "results", "rewards_runs.csv"))
     p.add_argument("--plot", default=os.path.join(ROOT, "docs", "results", "rewards.png"))
+    p.add_argument("--plot-also", nargs="+", default=None, metavar="LABEL=CSV",
+                   help="table: also plot the rows of these tables, a panel per task titled 'TASK, LABEL', e.g. "
+                        "'the shipped demos=docs/results/rewards_runs_walker.csv'")
     p.add_argument("--logs", default=os.path.join(ROOT, "docs", "results", "run_logs", "rewards"),
                    help="table: copy each run's logs (config, CSVs, summary) here; '' for none")
     a = p.parse_args()
     check_demos(p, a.demos, "dmc:finger_spin=data/demos/finger_spin_ddpg780.npz")
+    for pair in a.plot_also or []:
+        label, _, path = pair.partition("=")
+        if not label or not path:
+            p.error("--plot-also takes LABEL=CSV pairs, e.g. 'the shipped demos=docs/results/rewards_runs_walker.csv'")
+        if not os.path.exists(path):
+            p.error(f"--plot-also: no table at {path}")
     if a.phase == "table":
         return table(a)
     if a.phase == "confirm" and not a.methods:

@@ -119,6 +119,11 @@ def test_the_rewards_table_keeps_rows_of_lost_runs_and_the_logs_of_new_ones(tmp_
     # a try outside the named variants (otil-top_k=1) comes after them, not dropped
     assert rewards.plotted([{"method": m} for m in ("otil-top_k=1", "rl", "otil-scale=30", "dac", "otil")]) == \
         ["otil", "dac", "otil-scale=30", "otil-top_k=1"]
+    # --plot-also: another table's tasks get their own panels, titled with its label, beside this table's
+    extra = [{"task": "walker_walk", "method": "otil"}, {"task": "finger_spin", "method": "sil"}]
+    assert [(t, [r["method"] for r in g]) for t, g in rewards.panels(rewards.csv_rows(a.csv), [("shipped", extra)])] == \
+        [("finger_spin", ["otil", "otil", "otil", "rl", "rl", "sil"]), ("finger_spin, shipped", ["sil"]),
+         ("walker_walk, shipped", ["otil"])]
 
     # a later session: the CSV's true-reward row stands in for a run the disk lacks; nothing trains again
     started = []
