@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from otil.envs import DEFAULT_ACTION_REPEAT
+
 
 @dataclass(frozen=True)
 class Run:
@@ -108,8 +110,10 @@ def load_run(path: str) -> Run | None:
         method = f"{method} [{args['backbone']}]"
     label = cfg.get("label") or method
     settings = {**args.get("reward_overrides", {}), **{f"agent.{k}": v for k, v in args.get("agent_overrides", {}).items()}}
-    if args.get("action_repeat") is not None:
-        settings["action_repeat"] = args["action_repeat"]
+    # the repeat the run used: an explicit --action-repeat 2 and the DMC default of 2 are one setting
+    repeat = args.get("action_repeat") or DEFAULT_ACTION_REPEAT.get(str(args.get("env_id", "")).split(":", 1)[0])
+    if repeat is not None:
+        settings["action_repeat"] = repeat
     try:
         with open(os.path.join(path, "summary.json")) as f:
             finished = not json.load(f).get("interrupted")
