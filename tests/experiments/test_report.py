@@ -57,13 +57,16 @@ def test_report_of_one_seed_gives_no_interval(tmp_path):
     assert "80.0 [70.0, 90.0]" in res["table"]
 
 
-def _override_run(path, seed, *, reward=None, agent=None, backbone=None, final=90.0, repeat=None):
+def _override_run(path, seed, *, reward=None, agent=None, backbone=None, final=90.0, repeat=None, effective=None):
     import json
 
     path.mkdir(parents=True)
     args = {"env_id": "dmc:t", "seed": seed, "reward_overrides": reward or {}, "agent_overrides": agent or {},
             "backbone": backbone, "action_repeat": repeat}
-    (path / "config.json").write_text(json.dumps({"method": "otil", "args": args, "demos": {"mean_return": 100.0}}))
+    cfg = {"method": "otil", "args": args, "demos": {"mean_return": 100.0}}
+    if effective is not None:  # what the run used, as otil writes it
+        cfg["effective"] = {"action_repeat": effective}
+    (path / "config.json").write_text(json.dumps(cfg))
     (path / "eval.csv").write_text(f"frame,eval_return\n10,50\n20,{final}\n")
     (path / "summary.json").write_text(json.dumps({"interrupted": False}))
 
@@ -91,9 +94,9 @@ def test_runs_of_one_method_with_different_overrides_are_not_averaged_together(t
     _override_run(tmp_path / "g" / "s0", 0, agent=shared, reward={"reward_norm": "auto"})
     assert [r.method for r in find_runs([str(tmp_path / "g")])] == ["otil reward_norm=auto"]
     # --action-repeat 2 given beside a run that took DMC's default of 2: one setting, not a label
-    _override_run(tmp_path / "h" / "s0", 0, agent=shared, repeat=2)
-    _override_run(tmp_path / "h" / "s1", 1, agent=shared)
-    _override_run(tmp_path / "h" / "s2", 2, agent=shared, repeat=8)
+    _override_run(tmp_path / "h" / "s0", 0, agent=shared, repeat=2, effective=2)
+    _override_run(tmp_path / "h" / "s1", 1, agent=shared, effective=2)
+    _override_run(tmp_path / "h" / "s2", 2, agent=shared, repeat=8, effective=8)
     assert sorted(r.method for r in find_runs([str(tmp_path / "h")])) == [
         "otil action_repeat=2", "otil action_repeat=2", "otil action_repeat=8"]
 

@@ -22,8 +22,6 @@ import gymnasium as gym
 from otil.envs.errors import EnvError
 
 PREFIXES = ("dmc", "atari", "gym")
-#: frames per agent step when none is given, by prefix (Table 2: 2 for DMC, 4 for Atari)
-DEFAULT_ACTION_REPEAT = {"dmc": 2, "atari": 4, "gym": 1}
 OBS_KINDS = ("states", "pixels")
 
 

@@ -20,8 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from otil.envs import DEFAULT_ACTION_REPEAT
-
 
 @dataclass(frozen=True)
 class Run:
@@ -110,8 +108,8 @@ def load_run(path: str) -> Run | None:
         method = f"{method} [{args['backbone']}]"
     label = cfg.get("label") or method
     settings = {**args.get("reward_overrides", {}), **{f"agent.{k}": v for k, v in args.get("agent_overrides", {}).items()}}
-    # the repeat the run used: an explicit --action-repeat 2 and the DMC default of 2 are one setting
-    repeat = args.get("action_repeat") or DEFAULT_ACTION_REPEAT.get(str(args.get("env_id", "")).split(":", 1)[0])
+    # the repeat the run used (its config's "effective"), so --action-repeat 2 and DMC's default of 2 are one setting
+    repeat = (cfg.get("effective") or {}).get("action_repeat") or args.get("action_repeat")
     if repeat is not None:
         settings["action_repeat"] = repeat
     try:
