@@ -310,7 +310,7 @@ def table(a: argparse.Namespace) -> None:
               f"{fmt(mean('spearman_late'))} | {fmt(mean('rewarder_share'), '{:.1%}')} |")
     print(f"\nrows: {a.csv}")
     if a.plot:
-        also = [(label, csv_rows(path)) for label, path in (pair.split("=", 1) for pair in a.plot_also or [])]
+        also = [(label, csv_rows(path)) for label, path in a.plot_also or []]  # (LABEL, CSV) pairs, parsed by main
         plot(rs, a.plot, also=also)
         print(f"plot: {a.plot}")
 
@@ -384,8 +384,8 @@ def main() -> None:
                    help="table: copy each run's logs (config, CSVs, summary) here; '' for none")
     a = p.parse_args()
     check_demos(p, a.demos, "dmc:finger_spin=data/demos/finger_spin_ddpg780.npz")
-    for pair in a.plot_also or []:
-        label, _, path = pair.partition("=")
+    a.plot_also = [pair.partition("=")[::2] for pair in a.plot_also or []]
+    for label, path in a.plot_also:
         if not label or not path:
             p.error("--plot-also takes LABEL=CSV pairs, e.g. 'the shipped demos=docs/results/rewards_runs_walker.csv'")
         if not os.path.exists(path):
