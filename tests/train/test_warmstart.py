@@ -55,16 +55,18 @@ def test_the_authors_seed_phase_and_actor_delay_are_defaults_a_run_can_replace()
 
 def test_orca_from_temporal_ot_records_its_start_and_resumes_without_it(source, tmp_path):
     run = str(tmp_path / "orca")
-    assert main(["train", *TINY, "--method", "orca", "--frames", "1000", "--init-from", source, "--out", run]) == 0
+    assert main(["train", *TINY, "--method", "orca", "--frames", "2000", "--init-from", source, "--out", run]) == 0
     with open(os.path.join(run, "config.json")) as f:
         cfg = json.load(f)
     assert cfg["args"]["init_from"] == source
     assert cfg["args"]["agent_overrides"] == {"seed_frames": 0, "actor_delay_frames": 12000, "hidden_dim": 32,
                                               "batch_size": 64}
     assert cfg["effective"]["init_from"]["run"] == os.path.abspath(source)
-    with open(os.path.join(source, "eval.csv")) as f, open(os.path.join(run, "eval.csv")) as g:
-        last, first = f.read().splitlines()[-1].split(","), g.read().splitlines()[1].split(",")
-    assert abs(float(first[3]) - float(last[3])) < 0.2 * abs(float(last[3])) + 5  # starts where TemporalOT ended
+    before, after = ckpt.load(os.path.join(source, "agent.pt")), ckpt.load(os.path.join(run, "agent.pt"))
+    for k, v in before["actor"].items():  # 2000 frames (the replay fills at the first episode's end), inside the
+        # 12000-frame actor delay: the actor is the source's, the critic has learnt
+        assert torch.equal(after["actor"][k], v), k
+    assert any(not torch.equal(after["critic"][k], v) for k, v in before["critic"].items()), "the critic did not learn"
     moved = str(tmp_path / "moved")
     shutil.copytree(source, moved)
     again = str(tmp_path / "again")  # --config of a warm-started run starts the same warm start
@@ -73,7 +75,7 @@ def test_orca_from_temporal_ot_records_its_start_and_resumes_without_it(source, 
     with open(os.path.join(again, "config.json")) as f:
         assert json.load(f)["args"]["agent_overrides"] == cfg["args"]["agent_overrides"]
     shutil.rmtree(moved)
-    assert main(["train", "--resume", again, "--frames", "2000", "--no-progress"]) == 0  # the start is not read again
+    assert main(["train", "--resume", again, "--frames", "3000", "--no-progress"]) == 0  # the start is not read again
 
 
 def test_bad_warm_starts_are_refused_by_name_and_leave_the_directory_alone(source, tmp_path, capsys):
