@@ -14,6 +14,8 @@ A file is JSON, YAML (``.yaml`` / ``.yml``) or TOML (``.toml``), in one of two f
   with, so ``otil train --config runs/x/config.json --out runs/y --seed 1`` runs it again with
   another seed (and without ``--seed``, exactly again: the same frame sequence and returns).
 
+- **a shipped preset by name** (`SHIPPED`: ``--config pixels-cpu``), a flags file that comes with otil.
+
 A flag given on the command line wins over the file; the file wins over the defaults.
 """
 
@@ -40,10 +42,18 @@ _RUN_ARGS = {
 }
 
 
+#: the shipped presets ``--config NAME`` takes (files in otil/shipped/configs)
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "shipped", "configs")
+SHIPPED = tuple(sorted(f[:-5] for f in os.listdir(SHIPPED_DIR) if f.endswith(".toml")))
+
+
 def load_file(path: str) -> dict[str, Any]:
-    """The mapping in a JSON, YAML or TOML file (by its extension; anything else is read as JSON)."""
+    """The mapping in a JSON, YAML or TOML file (by its extension; anything else is read as JSON), or in the
+    shipped preset of that name (`SHIPPED`) when no such file exists."""
+    if not os.path.isfile(path) and path in SHIPPED:
+        path = os.path.join(SHIPPED_DIR, path + ".toml")
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"--config {path}: no such file")
+        raise FileNotFoundError(f"--config {path}: no such file (shipped presets: {', '.join(SHIPPED)})")
     ext = os.path.splitext(path)[1].lower()
     try:
         if ext in (".yaml", ".yml"):

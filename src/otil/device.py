@@ -23,3 +23,27 @@ def check_device(device: str | torch.device) -> torch.device:
     elif dev.type not in ("cpu", "cuda", "mps"):  # meta, xpu, ...: tensors there hold no data otil can train on
         raise ValueError(f"--device {device}: otil runs on cpu, cuda (or cuda:N) and mps, not {dev.type}")
     return dev
+
+
+#: the encoder precisions the pixel backbones take (``precision`` of `otil.agents.DrQv2Config` / ``DQNConfig``)
+PRECISIONS = ("auto", "float32", "bfloat16")
+
+
+def bf16_is_native(device: str | torch.device = "cpu") -> bool:
+    """True where bfloat16 convolutions run in hardware: a CPU with AVX512-BF16 or AMX (oneDNN's check), or a
+    CUDA GPU that supports bfloat16. Elsewhere torch emulates them, slower than float32."""
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    if dev.type == "cpu":
+        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    return False
+
+
+def resolve_precision(precision: str, device: str | torch.device = "cpu") -> str:
+    """``precision`` with ``auto`` replaced: bfloat16 where it is native (`bf16_is_native`), float32 elsewhere."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return "bfloat16" if bf16_is_native(device) else "float32"
+    return precision

@@ -1,7 +1,8 @@
 """DrQ-v2 (Yarats et al. 2021) for DMC from pixels, and its DDPG form for states.
 
 DDPG with: DrQ-v2's conv encoder trained by the critic loss only; random-shift
-augmentation (pad 4, random crop, done with one bilinear ``grid_sample``);
+augmentation (pad 4, random crop: an integer crop, done as one gather, see
+`random_shift`);
 n-step returns (the replay's ``nstep``, 3); clipped double Q; a deterministic
 actor with scheduled exploration noise, std = linear(1.0 -> 0.1 over
 ``std_schedule_steps`` agent steps), clipped at 0.3 in the target policy
@@ -30,6 +31,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from otil.agents.checks import check_config
+from otil.device import PRECISIONS, resolve_precision
 from otil.nn import ConvEncoder
 
 
@@ -39,6 +41,9 @@ class DrQv2Config:
 
     def __post_init__(self) -> None:
         check_config(self)  # bad values stop here, naming the valid range
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"DrQv2Config.precision (--agent precision=...) must be one of {', '.join(PRECISIONS)}, "
+                             f"got {self.precision!r}")
 
     lr: float = 1e-4
     """Adam learning rate"""
@@ -69,33 +74,59 @@ class DrQv2Config:
     """critic-only updates for these frames after the seed frames: the actor waits, so that a warm-started
     critic (``otil train --init-from``) learns the new reward before the policy moves (ORCA's authors: 12000)"""
 
+    precision: str = "auto"
+    """the conv encoder's arithmetic: ``bfloat16`` (autocast; weights, gradients and Adam stay float32) or
+    ``float32``; ``auto``: bfloat16 where it is native (`otil.device.bf16_is_native`), else float32. A run
+    records the value it resolved to."""
+
     @classmethod
     def cpu(cls, **kw: Any) -> "DrQv2Config":
         """A smaller preset for CPU-only work (hidden 256, batch 128), labelled as such in logs."""
         return cls(**{"hidden_dim": 256, "batch_size": 128, **kw})
 
 
-def random_shift(x: Tensor, pad: int = 4) -> Tensor:
-    """DrQ-v2's augmentation: replicate-pad by ``pad`` and take a random crop of the original size."""
+#: DrQ-v2's random-shift padding in pixels; `otil.data.PixelReplayBuffer` (``shift=``) stores frames padded by it
+SHIFT_PAD = 4
+
+
+def random_shift(x: Tensor, pad: int = SHIFT_PAD) -> Tensor:
+    """DrQ-v2's augmentation: replicate-pad by ``pad`` and take a random crop of the original size.
+
+    DrQ-v2 does it with one bilinear ``grid_sample`` whose sampling points fall on pixel centres shifted by
+    whole pixels, that is an integer crop. Here the crop is one gather: output pixel (i, j) of image n reads
+    input pixel (clamp(i + dy_n - pad), clamp(j + dx_n - pad)), the clamp being the replicate padding, with
+    (dy_n, dx_n) uniform in {0, ..., 2 pad}^2. It works on uint8 frames and returns the crops in
+    channels-last order. Training does not call it: the replay built for DrQ-v2 (``shift=SHIFT_PAD``)
+    stores padded frames and samples shifted crops, which is cheaper still (`otil.data.pixel_replay`);
+    this is the path for batches from elsewhere.
+    """
     n, _, h, w = x.shape
-    x = F.pad(x, (pad,) * 4, mode="replicate")
-    eps = 1.0 / (h + 2 * pad)
-    arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * pad, device=x.device)[:h]
-    arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
-    base = torch.cat([arange, arange.transpose(1, 0)], dim=2).unsqueeze(0).repeat(n, 1, 1, 1)
-    shift = torch.randint(0, 2 * pad + 1, size=(n, 1, 1, 2), device=x.device, dtype=x.dtype) * (2.0 / (h + 2 * pad))
-    return F.grid_sample(x, base + shift, padding_mode="zeros", align_corners=False)
+    shift = torch.randint(0, 2 * pad + 1, size=(n, 2), device=x.device)
+    rows = (shift[:, :1] - pad + torch.arange(h, device=x.device)).clamp_(0, h - 1)  # (n, h)
+    cols = (shift[:, 1:] - pad + torch.arange(w, device=x.device)).clamp_(0, w - 1)  # (n, w)
+    n_idx = torch.arange(n, device=x.device)[:, None, None]
+    # advanced indices separated by a slice put their dims first: (n, h, w, c), i.e. NCHW in channels-last order
+    return x[n_idx, :, rows[:, :, None], cols[:, None, :]].permute(0, 3, 1, 2)
 
 
 class _Trunk(nn.Sequential):
-    def __init__(self, repr_dim: int, feature_dim: int) -> None:
+    """Linear -> LayerNorm -> tanh. With ``bf16`` the Linear (repr_dim x feature_dim: 10,000 x 50 at 64 px,
+    the largest matrix of the agent) runs under bfloat16 autocast; LayerNorm and everything after stay float32."""
+
+    def __init__(self, repr_dim: int, feature_dim: int, bf16: bool = False) -> None:
         super().__init__(nn.Linear(repr_dim, feature_dim), nn.LayerNorm(feature_dim), nn.Tanh())
+        self.bf16 = bf16
+
+    def forward(self, h: Tensor) -> Tensor:
+        with torch.autocast(h.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+            y = self[0](h)
+        return self[2](self[1](y.float()))
 
 
 class Actor(nn.Module):
-    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int) -> None:
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int, bf16: bool = False) -> None:
         super().__init__()
-        self.trunk = _Trunk(repr_dim, feature_dim)
+        self.trunk = _Trunk(repr_dim, feature_dim, bf16)
         self.policy = nn.Sequential(nn.Linear(feature_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                     nn.Linear(hidden, action_dim))
 
@@ -104,9 +135,9 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int) -> None:
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden: int, bf16: bool = False) -> None:
         super().__init__()
-        self.trunk = _Trunk(repr_dim, feature_dim)
+        self.trunk = _Trunk(repr_dim, feature_dim, bf16)
 
         def q() -> nn.Sequential:
             return nn.Sequential(nn.Linear(feature_dim + action_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
@@ -133,13 +164,16 @@ class DrQv2:
         self.pixels = len(obs_shape) == 3
         if not self.pixels and len(obs_shape) != 1:
             raise ValueError(f"DrQv2 takes pixel stacks (C, H, W) or flat states (d,), got observations shaped {obs_shape}")
-        self.encoder: nn.Module = (ConvEncoder(obs_shape=obs_shape, channels=config.encoder_channels)  # type: ignore[arg-type]
+        self.precision = resolve_precision(config.precision, self.device)
+        self.encoder: nn.Module = (ConvEncoder(obs_shape=obs_shape, channels=config.encoder_channels,  # type: ignore[arg-type]
+                                               precision=self.precision)
                                    if self.pixels else nn.Identity())
         self.encoder.to(self.device)
         r = self.encoder.repr_dim if self.pixels else int(obs_shape[0])
         f, h = config.feature_dim, config.hidden_dim
-        self.actor = Actor(r, action_dim, f, h).to(self.device)
-        self.critic = Critic(r, action_dim, f, h).to(self.device)
+        bf16 = self.pixels and self.precision == "bfloat16"
+        self.actor = Actor(r, action_dim, f, h, bf16).to(self.device)
+        self.critic = Critic(r, action_dim, f, h, bf16).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # the identity encoder of states has nothing to train
         self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr) if self.pixels else None
@@ -147,7 +181,7 @@ class DrQv2:
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
 
     def _augment(self, x: Tensor) -> Tensor:
-        return random_shift(x.float()) if self.pixels else x.float()
+        return random_shift(x) if self.pixels else x.float()  # the encoder scales uint8 frames itself
 
     def std(self, step: int) -> float:
         frac = min(step / self.config.std_schedule_steps, 1.0)  # agent steps, as DrQ-v2 counts them
@@ -168,13 +202,15 @@ class DrQv2:
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
-                     std: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+                     std: Tensor, shifted: bool = False) -> tuple[Tensor, Tensor, Tensor]:
         """mse(Q_1, y) + mse(Q_2, y), y = r + discount min_i Q'_i(h', clip(mu(h') + clip(eps, c)) ), eps ~ N(0, std^2),
-        h = encoder(aug(obs)); and the detached encoding h (the actor's input) and mean Q_1."""
+        h = encoder(aug(obs)); and the detached encoding h (the actor's input) and mean Q_1. ``shifted``: the
+        replay has augmented obs and next_obs already."""
         c = self.config
-        h = self.encoder(self._augment(obs))
+        aug = (lambda x: x) if shifted else self._augment
+        h = self.encoder(aug(obs))
         with torch.no_grad():
-            next_h = self.encoder(self._augment(next_obs))
+            next_h = self.encoder(aug(next_obs))
             mu = self.actor(next_h)
             noise = (torch.randn_like(mu) * std).clamp(-c.stddev_clip, c.stddev_clip)
             tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
@@ -197,7 +233,8 @@ class DrQv2:
         b = replay.sample(c.batch_size, self.rng, self.device)
         std = self.std(step)
         std_t = torch.tensor(std, device=self.device)  # a tensor, so that a compiled loss does not recompile per value
-        critic_loss, h, q = self._critic_loss(b.obs, b.action.float(), b.next_obs, b.reward, b.discount, std_t)
+        critic_loss, h, q = self._critic_loss(b.obs, b.action.float(), b.next_obs, b.reward, b.discount, std_t,
+                                              b.shifted)
         for opt in (self.encoder_opt, self.critic_opt):
             if opt is not None:
                 opt.zero_grad(set_to_none=True)

@@ -11,6 +11,15 @@ so memory per transition is one frame (3 * 84 * 84 = 21 KiB) plus a few
 numbers: 150000 transitions (Table 2's pixel buffer) take about 3.2 GB,
 against 19 GB for stored 9-channel stacks of o_t and o_{t+1}. n-step targets
 as in `otil.data.ReplayBuffer`.
+
+``shift=s`` (DrQ-v2's random shift, done here rather than on the batch): the
+frames are stored edge-padded by s on each side, and `sample` returns every
+stack cropped at an offset drawn uniformly from {0, ..., 2s}^2, one offset per
+stack (the k frames of a stack move together), obs and next_obs drawn
+independently, as DrQ-v2's ``aug(obs)`` and ``aug(next_obs)``. The crop is a
+strided view of the ring, so it costs no more than the unshifted gather:
+measured (`benchmarks/pixels.py`) about 25x cheaper than replicate-padding
+and cropping each sampled batch (a pass of small strided copies).
 """
 
 from __future__ import annotations
@@ -27,13 +36,22 @@ class PixelReplayBuffer:
     """Frame-once ring buffer of pixel transitions; see the module doc."""
 
     def __init__(self, *, capacity: int, frame_shape: tuple[int, int, int], action_shape: tuple[int, ...],
-                 frame_stack: int = 3, action_dtype: Any = np.float32, nstep: int = 3, gamma: float = 0.99) -> None:
-        self.capacity, self.k, self.nstep, self.gamma = capacity, frame_stack, nstep, gamma
+                 frame_stack: int = 3, action_dtype: Any = np.float32, nstep: int = 3, gamma: float = 0.99,
+                 shift: int = 0) -> None:
+        if not 0 <= shift < min(frame_shape[1:]):
+            raise ValueError(f"shift must be in [0, {min(frame_shape[1:])}) pixels for {frame_shape[1:]} frames, got {shift}")
+        self.capacity, self.k, self.nstep, self.gamma, self.shift = capacity, frame_stack, nstep, gamma, shift
         self.frame_shape = tuple(frame_shape)
         self.channels = frame_shape[0]
         # room for `capacity` transitions plus the extra final frame of each stored episode
         self.frame_cap = capacity + capacity // 2 + 2
-        self.frames = np.zeros((self.frame_cap, *frame_shape), np.uint8)
+        c, h, w = frame_shape
+        self.frames = np.zeros((self.frame_cap, c, h + 2 * shift, w + 2 * shift), np.uint8)
+        # crops[i, dy, dx] is frame i cropped at offset (dy, dx): a view of the ring, no copy
+        f = self.frames.strides
+        self._crops = np.lib.stride_tricks.as_strided(
+            self.frames, shape=(self.frame_cap, 2 * shift + 1, 2 * shift + 1, c, h, w),
+            strides=(f[0], f[2], f[3], f[1], f[2], f[3]), writeable=False)
         self.action = np.zeros((capacity, *action_shape), action_dtype)
         self.reward = np.zeros(capacity, np.float32)
         self.terminated = np.zeros(capacity, np.float32)
@@ -57,7 +75,7 @@ class PixelReplayBuffer:
         c = self.channels
         frames = np.concatenate([obs[:1, -c:], next_obs[:, -c:]], axis=0)  # f_0 .. f_T
         fidx = (self.fpos + np.arange(T + 1)) % self.frame_cap
-        self.frames[fidx] = frames
+        self._store(fidx, frames)
         idx = (self.pos + np.arange(T)) % self.capacity
         self.action[idx], self.reward[idx] = action, reward
         self.terminated[idx] = 0.0
@@ -71,19 +89,32 @@ class PixelReplayBuffer:
         self.frames_written += T + 1
         self.size = min(self.size + T, self.capacity)
 
-    def _stack(self, start: np.ndarray, offset: np.ndarray) -> np.ndarray:
-        """Stacks ending at frame ``offset`` of episodes starting at ring index ``start``."""
-        parts = [self.frames[(start + np.maximum(offset - j, 0)) % self.frame_cap] for j in range(self.k - 1, -1, -1)]
+    def _store(self, fidx: np.ndarray, frames: np.ndarray) -> None:
+        """Write ``frames`` (n, c, h, w) at ring indices ``fidx``, edge-padded by ``shift`` (replicate padding)."""
+        s = self.shift
+        if not s:
+            self.frames[fidx] = frames
+            return
+        padded = np.pad(frames, ((0, 0), (0, 0), (s, s), (s, s)), mode="edge")
+        self.frames[fidx] = padded
+
+    def _stack(self, start: np.ndarray, offset: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """Stacks ending at frame ``offset`` of episodes starting at ring index ``start``, cropped at (dy, dx)."""
+        parts = [self._crops[(start + np.maximum(offset - j, 0)) % self.frame_cap, dy, dx] for j in range(self.k - 1, -1, -1)]
         return np.concatenate(parts, axis=1)
 
     def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
+        """A batch of stacks; randomly shifted ones (``Batch.shifted``) when the buffer has a ``shift``."""
         idx = rng.integers(0, self.size, size=batch_size)
         ret, disc, _, h = nstep_targets(idx, self.reward, self.terminated, self.steps_left, self.nstep, self.gamma)
         start, off = self.ep_start[idx], self.offset[idx]
-        obs = self._stack(start, off)
-        next_obs = self._stack(start, off + h)
+        s = self.shift
+        dy, dx, ndy, ndx = rng.integers(0, 2 * s + 1, size=(4, batch_size)) if s else np.zeros((4, batch_size), np.int64)
+        obs = self._stack(start, off, dy, dx)
+        next_obs = self._stack(start, off + h, ndy, ndx)
         t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
-        return Batch(obs=t(obs), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(next_obs))
+        return Batch(obs=t(obs), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(next_obs),
+                     shifted=bool(s))
 
     def state_dict(self) -> dict[str, Any]:
         """The used part of the buffer only: a checkpoint early in a run is small.
@@ -102,7 +133,17 @@ class PixelReplayBuffer:
         n, pos, fpos, used = int(state["size"]), int(state["pos"]), int(state["fpos"]), len(state["frames"])
         check_growth(n, pos, self.capacity, "transitions")
         check_growth(used, fpos, self.frame_cap, "frames")
-        for k in ("frames", "action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset"):
+        frames = np.asarray(state["frames"])
+        c, h, w = self.frame_shape
+        if frames.shape[1:] == (c, h, w) and self.shift:  # a checkpoint of a buffer without padding
+            for i in range(0, used, 4096):  # in chunks: a padded copy of the whole ring may not fit in memory
+                self._store(np.arange(i, min(i + 4096, used)), frames[i:i + 4096])
+        elif frames.shape[1:] == self.frames.shape[1:]:
+            self.frames[:used] = frames
+        else:
+            raise ValueError(f"checkpointed frames are shaped {frames.shape[1:]}; this buffer stores "
+                             f"{self.frames.shape[1:]} (frames {self.frame_shape}, shift {self.shift})")
+        for k in ("action", "reward", "terminated", "steps_left", "frame_idx", "ep_start", "offset"):
             v = np.asarray(state[k])
             getattr(self, k)[: len(v)] = v
         self.size, self.pos = n, pos if n == self.capacity else n

@@ -39,6 +39,8 @@ class Batch:
     reward: torch.Tensor
     discount: torch.Tensor
     next_obs: torch.Tensor
+    shifted: bool = False
+    """obs and next_obs are randomly shifted already (a `otil.data.PixelReplayBuffer` with ``shift``)"""
 
 
 def nstep_targets(

@@ -6,7 +6,7 @@ import contextlib
 import json
 import os
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -15,8 +15,9 @@ import torch
 from otil import __version__
 from otil.agents import DQN, SAC, DQNConfig, DrQv2, DrQv2Config, SACConfig
 from otil.agents.compiled import check_mode, compile_losses
+from otil.agents.drqv2 import SHIFT_PAD
 from otil.data import PixelReplayBuffer, ReplayBuffer
-from otil.device import check_device
+from otil.device import check_device, resolve_precision
 from otil.memory import available_memory
 from otil.envs import make
 from otil.train import checkpoint as ckpt
@@ -111,10 +112,13 @@ def build(
         return env, eval_env, agent, replay, "dqn", config
     if kind == "pixels":
         config = _agent_config(DrQv2Config, {**table2.agent_defaults(env_id, "pixels"), **overrides})
+        # config.json records the arithmetic the run used, not "auto"
+        config = replace(config, precision=resolve_precision(config.precision, device))
         agent = DrQv2(obs_shape=shape, action_dim=space.shape[0], config=config, action_repeat=repeat, device=device, seed=seed)
         capacity = table2.replay_capacity(env_id, "pixels", 150_000)
         replay = PixelReplayBuffer(capacity=min(steps, capacity), frame_shape=(3, *shape[1:]), action_shape=space.shape,
-                                   frame_stack=shape[0] // 3, nstep=config.nstep, gamma=config.discount)
+                                   frame_stack=shape[0] // 3, nstep=config.nstep, gamma=config.discount,
+                                   shift=SHIFT_PAD)  # DrQ-v2's augmentation, done by the replay
         return env, eval_env, agent, replay, "drqv2", config
     if backbone == "ddpg":
         config = _agent_config(DrQv2Config, {"std_schedule_steps": 1_000_000, "nstep": 1, **overrides})  # Table 2: states
