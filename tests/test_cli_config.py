@@ -141,3 +141,13 @@ def test_config_values_are_type_checked_against_their_flags(tmp_path, capsys, se
 
     assert re.search(message, capsys.readouterr().err)
     assert open(os.path.join(run, "eval.csv")).read() == before  # the finished run is untouched
+
+
+def test_a_shipped_preset_is_taken_by_name_and_a_wrong_name_lists_them():
+    from otil.cli_config import SHIPPED, load_file
+
+    assert "pixels-cpu" in SHIPPED
+    flags = load_file("pixels-cpu")
+    assert flags["obs"] == "pixels" and flags["agent"]["update_every"] == 1 and flags["frame-size"] == 64
+    with pytest.raises(FileNotFoundError, match="no such file \\(shipped presets: .*pixels-cpu"):
+        load_file("pixels-gpu")

@@ -60,3 +60,57 @@ def test_runs_made_with_the_frame_schedule_load_with_the_same_noise():
     _, _, agent, _, _, cfg = build(env_id="dmc:cartpole_swingup", obs="states", frames=1000, seed=0, hidden_dim=8,
                                    backbone="ddpg", agent_overrides={"std_schedule_frames": 1_000_000})
     assert cfg.std_schedule_steps == 500_000 and agent.std(250_000) == pytest.approx(0.55)
+
+
+def test_the_encoder_folds_its_input_scaling_into_the_first_convolution_exactly():
+    # DrQ-v2 encodes conv(x / 255 - 0.5); otil's forward computes it as (W / 255) * x + (b - 0.5 sum W)
+    from otil.nn import ConvEncoder
+
+    torch.manual_seed(0)
+    enc = ConvEncoder(obs_shape=(9, 20, 20), channels=8)
+    x = torch.randint(0, 256, (5, 9, 20, 20), dtype=torch.uint8)
+    reference = enc.convnet(x.float() / 255.0 - 0.5).flatten(1)
+    assert torch.allclose(enc(x), reference, atol=1e-6)
+    enc.precision = "bfloat16"  # the same network under bfloat16 autocast: close, not equal
+    assert torch.allclose(enc(x), reference, atol=5e-3) and not torch.equal(enc(x), reference)
+    with pytest.raises(ValueError, match="precision must be float32 or bfloat16, got 'half'"):
+        ConvEncoder(obs_shape=(9, 20, 20), precision="half")
+
+
+def test_precision_auto_resolves_to_what_the_machine_runs_natively_and_a_run_records_it(monkeypatch):
+    from otil import device
+    from otil.train.run import build
+
+    monkeypatch.setattr(device, "bf16_is_native", lambda dev="cpu": False)
+    assert device.resolve_precision("auto") == "float32" and device.resolve_precision("bfloat16") == "bfloat16"
+    monkeypatch.setattr(device, "bf16_is_native", lambda dev="cpu": True)
+    assert device.resolve_precision("auto") == "bfloat16"
+    *_, agent, _, _, config = build(env_id="dmc:cartpole_swingup", obs="pixels", frames=1000, seed=0, hidden_dim=8,
+                                    env_kwargs={"size": 32, "action_repeat": 8})
+    assert config.precision == "bfloat16" == agent.precision == agent.encoder.precision  # not "auto"
+    assert agent.actor.trunk.bf16 and agent.critic.trunk.bf16
+    with pytest.raises(ValueError, match=r"precision \(--agent precision=\.\.\.\) must be one of auto, float32, bfloat16"):
+        DrQv2Config(precision="fp16")
+
+
+def test_a_bfloat16_update_tracks_the_float32_one_on_the_same_batch():
+    # the same weights and batch: the critic loss and the updated weights agree to bfloat16's precision
+    from otil.data import PixelReplayBuffer
+
+    rng = np.random.default_rng(0)
+    rb = PixelReplayBuffer(capacity=100, frame_shape=(3, 24, 24), action_shape=(1,), shift=4)
+    T = 40
+    obs = rng.integers(0, 255, (T, 9, 24, 24), dtype=np.uint8)
+    rb.add_episode(obs=obs, action=rng.uniform(-1, 1, (T, 1)).astype(np.float32), reward=rng.random(T).astype(np.float32),
+                   next_obs=np.roll(obs, -1, axis=0), terminated=False)
+    agents = [DrQv2(obs_shape=(9, 24, 24), action_dim=1, seed=0, config=DrQv2Config(
+        hidden_dim=32, batch_size=32, seed_frames=0, update_every=1, encoder_channels=8, precision=p))
+        for p in ("float32", "bfloat16")]
+    agents[1].load_state_dict(agents[0].state_dict())
+    losses = []
+    for agent in agents:
+        torch.manual_seed(1)
+        losses.append(agent.update(rb, 10)["critic_loss"])
+    assert losses[0] == pytest.approx(losses[1], rel=0.02)
+    for p, q in zip(agents[0].encoder.parameters(), agents[1].encoder.parameters()):
+        assert torch.allclose(p, q, atol=1e-3)

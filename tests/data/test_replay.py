@@ -145,3 +145,52 @@ def test_pixel_replay_grows_on_resume_as_if_built_larger():
         small.add_episode(**_pixel_episode(rng, 7))
     with pytest.raises(ValueError, match="has wrapped"):
         make(40).load_state_dict(small.state_dict())
+
+
+def _offset(served, sampled, pad=4):
+    """The (dy, dx) at which ``sampled`` is a crop of ``served`` replicate-padded by ``pad``, or None."""
+    padded = np.pad(served, ((0, 0), (pad, pad), (pad, pad)), mode="edge")
+    h, w = served.shape[1:]
+    return next(((dy, dx) for dy in range(2 * pad + 1) for dx in range(2 * pad + 1)
+                 if np.array_equal(padded[:, dy:dy + h, dx:dx + w], sampled)), None)
+
+
+def test_a_shifted_pixel_replay_samples_drqv2_random_shift_crops_of_the_served_stacks():
+    # shift=4: each sampled stack is the served stack, replicate-padded by 4 and cropped at one offset in
+    # [0, 8]^2 for all its frames; obs and next_obs independently; every offset occurs
+    from otil.data import PixelReplayBuffer
+
+    ep = _pixel_episode(np.random.default_rng(0), 7)
+    plain = PixelReplayBuffer(capacity=40, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3)
+    shifted = PixelReplayBuffer(capacity=40, frame_shape=(3, 16, 16), action_shape=(1,), frame_stack=3, shift=4)
+    for rb in (plain, shifted):
+        rb.add_episode(**ep)
+    a, b = plain.sample(400, np.random.default_rng(1)), shifted.sample(400, np.random.default_rng(1))
+    assert not a.shifted and b.shifted and b.obs.dtype == torch.uint8 and b.obs.shape == a.obs.shape
+    assert torch.equal(a.reward, b.reward) and torch.equal(a.action, b.action)  # the same transitions
+    offsets = {f: [_offset(x, y) for x, y in zip(getattr(a, f).numpy(), getattr(b, f).numpy())]
+               for f in ("obs", "next_obs")}
+    assert None not in offsets["obs"] + offsets["next_obs"], "a sampled stack is not a crop of the served one"
+    seen = set(offsets["obs"])
+    assert {dy for dy, _ in seen} == set(range(9)) and {dx for _, dx in seen} == set(range(9))
+    assert sum(p != q for p, q in zip(offsets["obs"], offsets["next_obs"])) > 350  # drawn independently (80/81)
+
+
+def test_a_shifted_pixel_replay_resumes_from_an_unpadded_checkpoint_and_refuses_a_mismatch():
+    # runs checkpointed before the replay stored padded frames resume into the padded one
+    from otil.data import PixelReplayBuffer
+
+    rng = np.random.default_rng(0)
+    make = lambda s: PixelReplayBuffer(capacity=40, frame_shape=(3, 16, 16), action_shape=(1,), shift=s)  # noqa: E731
+    old, new = make(0), make(4)
+    for _ in range(3):
+        ep = _pixel_episode(rng, 7)
+        old.add_episode(**ep)
+        new.add_episode(**ep)
+    back = make(4)
+    back.load_state_dict(old.state_dict())
+    assert np.array_equal(back.frames, new.frames)
+    with pytest.raises(ValueError, match=r"checkpointed frames are shaped \(3, 24, 24\).*shift 0"):
+        make(0).load_state_dict(new.state_dict())
+    with pytest.raises(ValueError, match=r"shift must be in \[0, 16\)"):
+        make(16)

@@ -57,10 +57,13 @@ def check_cost(C: Tensor, name: str = "C") -> Tensor:
         raise OTInputError(f"{name} has an empty side: shape {tuple(C.shape)}")
     if not C.is_floating_point():
         C = C.to(torch.get_default_dtype())
-    # one batch element at a time: the check never allocates a full-size mask
-    flat = C.reshape(-1, *C.shape[-2:])
-    if not all(bool(torch.isfinite(flat[k]).all()) for k in range(flat.shape[0])):
-        raise OTInputError(f"{name} contains NaN or inf")
+    # A sum is NaN or inf whenever an entry is, and costs one pass without a mask; only when it is not
+    # finite (an entry is, or finite entries overflow the sum) are the entries checked one batch element
+    # at a time (never a full-size mask). Measured: the elementwise check was 7% of an otil states reward.
+    if not bool(torch.isfinite(C.sum())):
+        flat = C.reshape(-1, *C.shape[-2:])
+        if not all(bool(torch.isfinite(flat[k]).all()) for k in range(flat.shape[0])):
+            raise OTInputError(f"{name} contains NaN or inf")
     return C
 
 

@@ -10,16 +10,18 @@ potentials f, g (Cuturi 2013; Peyre & Cuturi 2019, Sec. 4.2).
 
 Numerics. With the cosine cost (values in [0, 2]) and eps = 0.01 the plain
 kernel exp(-C / eps) reaches exp(-200), far below float32's smallest normal
-number, so the textbook iteration underflows to 0 / 0. We iterate on the
-*stabilised kernel* K = exp((f_i + g_j - C_ij)/eps) with the potentials
-absorbed every ``check_every`` iterations (Schmitzer 2019, "Stabilized sparse
-scaling algorithms for entropy regularized transport problems"): after each
-absorption K is the current plan, whose entries are at most 1, so nothing
-overflows, and entries below exp(-60) are set to exactly 0 (their mass is
-< 1e-26) so the matrix-vector products never touch denormal numbers, which
-are slow on x86 (the log-domain steps floor their terms the same way, for the
-same reason, see ``_logsumexp_``). Should anything non-finite appear anyway, the block is redone
-with log-domain (logsumexp) updates, which cannot overflow.
+number, so the textbook iteration underflows to 0 / 0. We iterate on a
+*stabilised kernel* K = exp((f_i + g_j - C_ij)/eps) (Schmitzer 2019,
+"Stabilized sparse scaling algorithms for entropy regularized transport
+problems"). The first potentials are two c-transforms (row and column maxima
+of -C / eps), so K starts at most 1 with an entry 1 in every row and column.
+The scalings u, v of the plan diag(u) K diag(v) are absorbed into the
+potentials and K once they leave [e^-10, e^10], so nothing overflows; entries
+below exp(-60) are held at exp(-60) (their mass is < 1e-26) so the
+matrix-vector products never touch denormal numbers, which are slow on x86
+(the log-domain steps floor their terms the same way, for the same reason,
+see ``_logsumexp_``). Should anything non-finite appear anyway, the block is
+redone with log-domain (logsumexp) updates, which cannot overflow.
 
 Speed. The iteration is over-relaxed (Thibault et al. 2017, "Overrelaxed
 Sinkhorn-Knopp algorithm"): u <- u^(1-omega) (a / K v)^omega, and likewise v.
@@ -45,11 +47,12 @@ from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo, margin
 from otil.ot.masks import check_mask, check_mask_support
 
 # Kernel entries are floored at exp(-60) (padding is masked to exact 0): keeps
-# float32 away from denormals; the mass this adds is below n*m*exp(-40) ~ 2e-11
-# for n = m = 2000 even after in-place absorption (see _REBUILD).
+# float32 away from denormals; the mass this adds is below n*m*exp(-30) ~ 4e-7
+# for n = m = 2000 even after in-place absorption of scalings up to e^30 in all
+# (_REBUILD), below float32's resolution of a unit mass sum.
 _LOG_FLOOR = -60.0
 _FLOOR = math.exp(_LOG_FLOOR)
-_REBUILD = 20.0
+_REBUILD = 30.0
 _L2_BYTES = 1 << 20
 
 
@@ -123,23 +126,18 @@ def _safe_log(w: Tensor) -> Tensor:
     return torch.where(w > 0, w, torch.ones_like(w)).log().masked_fill(w <= 0, -math.inf)
 
 
-def _scaling_block(xp, K, a, b, keep_r, keep_c, Kv, w: float, steps: int, mv, mvT):
-    """``steps`` over-relaxed Sinkhorn iterations on a fixed stabilised kernel K.
+def _scaling_block(xp, K, a, b, keep_r, keep_c, u, v, w: float, steps: int, mv, mvT):
+    """``steps`` over-relaxed Sinkhorn iterations on a fixed stabilised kernel K, from scalings u, v.
 
     Written once for NumPy (CPU) and torch (accelerators): ``xp`` is the array
-    module, ``mv`` / ``mvT`` the batched products. Padded rows / columns keep
-    scaling 1; their kernel entries sit at the floor, so they move no mass.
-    Kernel entries are >= exp(_LOG_FLOOR) > 0, so the divisions are safe;
-    padding has weight 0, hence scaling 0 before ``where`` resets it to 1
-    (``keep_r`` / ``keep_c`` are None when there is no padding).
-    Returns u, v and K^T u (for the column marginals).
+    module, ``mv`` / ``mvT`` the batched products. Padded rows / columns have
+    all-zero kernel rows / columns, so their scaling (0 / 0) is reset to 1 by
+    ``where`` and they move no mass (``keep_r`` / ``keep_c`` are None when there is
+    no padding). Returns new u, v (the inputs are not modified) and K^T u.
     """
-    u = xp.ones_like(a)
-    v = xp.ones_like(b)
-    for step in range(steps):
-        if step or Kv is None:
-            Kv = mv(K, v)
-        un = a / Kv
+    Ktu = None
+    for _ in range(steps):
+        un = a / mv(K, v)
         u = un if w == 1.0 else un * (u / un) ** (1.0 - w)  # = un^w u^(1-w), one power
         if keep_r is not None:
             u = xp.where(keep_r, u, 1.0)
@@ -151,16 +149,52 @@ def _scaling_block(xp, K, a, b, keep_r, keep_c, Kv, w: float, steps: int, mv, mv
     return u, v, Ktu
 
 
+def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, blocked: Tensor | None,
+                        out: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+    """Potentials from two c-transforms and their stabilised kernel, without an exp in the potentials.
+
+    alpha_i = -max_j (-C_ij / eps), then beta_j = -max_i (alpha_i - C_ij / eps) (units of eps), so that
+    K_ij = exp(alpha_i + beta_j - C_ij / eps) is at most 1 with an entry exactly 1 in every row and every
+    column: the scaling iterations start from a kernel in which all rows and columns carry mass, whatever
+    the scale of C / eps. (A log-domain Sinkhorn step does the same with two logsumexps; these are two
+    max-reductions: measured 3x cheaper, docs/benchmarks.md.) Padded rows and columns, and blocked
+    entries, are exactly 0 in K; other entries are floored at exp(_LOG_FLOOR).
+    """
+    S = torch.mul(C, -1.0 / eps, out=out) if out is not None else C.mul(-1.0 / eps)
+    if blocked is not None:
+        S.masked_fill_(blocked, -math.inf)
+    if not bool(keep_r.all()):  # padding takes no part in the maxima
+        S.masked_fill_(~keep_r.unsqueeze(-1), -math.inf)
+    if not bool(keep_c.all()):
+        S.masked_fill_(~keep_c.unsqueeze(-2), -math.inf)
+    alpha = S.amax(-1).neg_()
+    alpha = torch.where(torch.isfinite(alpha), alpha, torch.zeros_like(alpha))  # padded rows: no finite entry
+    S.add_(alpha.unsqueeze(-1))
+    beta = S.amax(-2).neg_()
+    beta = torch.where(torch.isfinite(beta), beta, torch.zeros_like(beta))
+    S.add_(beta.unsqueeze(-2))
+    # -inf (padding, blocked) stays -inf through the clamp's floor only where it is masked again below
+    zero = torch.isneginf(S) if (blocked is not None or not bool(keep_r.all() and keep_c.all())) else None
+    S.clamp_(min=_LOG_FLOOR).exp_()
+    if zero is not None:
+        S.masked_fill_(zero, 0.0)
+    return alpha, beta, S
+
+
 def _solve(
     C: Tensor, a: Tensor, b: Tensor, *, eps: float, max_iter: int, tol: float, check_every: int, omega: float, method: str,
-    blocked: Tensor | None = None,
+    blocked: Tensor | None = None, out: Tensor | None = None,
 ) -> tuple[Tensor, int, Tensor]:
     """Sinkhorn on a batch (B, n, m); returns (plan, iterations, marginal error (B,)).
 
     ``blocked``: None, or a boolean (B, n, m), True where the plan must be exactly 0 (a mask's False).
+    ``out``: a (B, n, m) tensor the plan may be built in (the returned plan is then usually ``out``).
     """
     la, lb = _safe_log(a), _safe_log(b)
     keep_r, keep_c = a > 0, b > 0
+    if method == "log":
+        return _solve_log(C, a, b, la, lb, keep_r, keep_c, eps=eps, max_iter=max_iter, tol=tol,
+                          check_every=check_every, blocked=blocked)
     cpu = C.device.type == "cpu"
     if cpu:
         xp, mv, mvT = np, _mv_numpy, _mvT_numpy
@@ -174,66 +208,102 @@ def _solve(
         kc_x = None
     as_t = torch.from_numpy if cpu else (lambda x: x)
 
-    # First iteration in the log domain: every row and column of the first
-    # stabilised kernel then carries mass, whatever the scale of C / eps.
-    alpha, beta = _log_step(torch.zeros_like(a), torch.zeros_like(b), C, eps, la, lb, blocked)
-    it = 1
-    K: Tensor | None = None
-    Kv = None  # K @ 1 for the current K, when known
+    # The kernel and the scalings u, v, with the plan diag(u) K diag(v). The scalings are absorbed into the
+    # potentials and K (three passes over K) only when they have grown large (_ABSORB, _GAUGE), not after
+    # every block: measured, absorbing after every block (and the rebuilds it led to) was a quarter of an
+    # otil states reward.
+    alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
+    Kx = K.numpy() if cpu else K
+    u, v = xp.ones_like(a_x), xp.ones_like(b_x)
+    drift = 0.0  # scalings absorbed in place since K was built from the potentials
+    it = 0
     w = float(omega)
     prev_err = math.inf
+    err = torch.full_like(a[..., 0], math.inf)
     while it < max_iter:
         steps = min(check_every, max_iter - it)
         it += steps
-        if method == "log":
+        # Overflow inside a diverging block is detected below and rolled back.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            un, vn, Ktu = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, u, v, w, steps, mv, mvT)
+            # marginals of diag(u) K diag(v): columns from the last products for free, rows for one product
+            rows, cols = un * mv(Kx, vn), vn * Ktu
+            err_x = xp.abs(rows - a_x).sum(-1) + xp.abs(cols - b_x).sum(-1)  # padding: 0 - 0
+            ok = bool(xp.isfinite(err_x).all()) and bool((un > 0).all() and (vn > 0).all())
+        block_err = float(err_x.max()) if ok else math.inf
+        if ok and not (w > 1.0 and block_err > prev_err):
+            u, v, err = un, vn, as_t(err_x)
+            lu, lv = xp.log(u), xp.log(v)
+            # u c, v / c is the same plan: balance the two so that neither drifts towards overflow
+            c = (xp.amax(lu, -1) - xp.amax(lv, -1)) / 2.0
+            u, v = u * xp.exp(-c)[..., None], v * xp.exp(c)[..., None]
+            lu, lv = lu - c[..., None], lv + c[..., None]
+            # An entry held at the floor stands for one below it; scaled by u_i v_j it stays below
+            # floor * e^(max lu + max lv) in the plan: that growth, not the gauge, is what must stay small.
+            grow = float((xp.amax(lu, -1) + xp.amax(lv, -1)).max())
+            if grow > _ABSORB or float(xp.abs(lu).max()) > _GAUGE:  # absorb: potentials, K in place or rebuilt
+                alpha, beta = alpha + as_t(lu), beta + as_t(lv)
+                drift += max(grow, 0.0)
+                if drift < _REBUILD:
+                    K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))
+                    _floor_(K, blocked, keep_r, keep_c)
+                else:
+                    K = _kernel(alpha, beta, C, eps, blocked)
+                    _zero_padding_(K, keep_r, keep_c)
+                    drift = 0.0
+                Kx = K.numpy() if cpu else K
+                u, v = xp.ones_like(a_x), xp.ones_like(b_x)
+        elif w > 1.0:
+            # Roll the block back (u, v and K are untouched), relax omega.
+            w = 1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0
+            continue
+        else:  # plain Sinkhorn failed in float arithmetic: log-domain steps from the last good potentials
+            alpha, beta = alpha + as_t(xp.log(u)), beta + as_t(xp.log(v))
             for _ in range(steps):
                 alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
-            err = marginal_error(_plan(alpha, beta, C, eps, keep_r, keep_c, blocked), a, b)
-        else:
-            if K is None:
-                K, drift, Kv = _kernel(alpha, beta, C, eps, blocked), 0.0, None
+            K = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
             Kx = K.numpy() if cpu else K
-            # Overflow inside a diverging block is detected below and rolled back.
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                ux, vx, Ktu = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, Kv, w, steps, mv, mvT)
-                # Marginals of diag(u) K diag(v): columns from the last products for
-                # free; rows cost one product, which is also K' 1 for the absorbed
-                # K' = diag(u) K diag(v) that the next block starts from.
-                rows = ux * mv(Kx, vx)
-                cols = vx * Ktu
-            u, v = as_t(ux), as_t(vx)
-            rows_t = as_t(rows)
-            err = ((rows_t - a) * keep_r).abs().sum(-1) + ((as_t(cols) - b) * keep_c).abs().sum(-1)
-            ok = bool(torch.isfinite(err).all()) and bool((u > 0).all() and (v > 0).all())
-            if ok and not (w > 1.0 and float(err.max()) > prev_err):
-                lu, lv = u.log(), v.log()
-                alpha, beta = alpha + lu, beta + lv
-                # Absorb into K in place (2 cheap passes) while the scalings
-                # absorbed since K was built stay moderate: entries floored at
-                # exp(_LOG_FLOOR) then stay below exp(_LOG_FLOOR + _REBUILD),
-                # negligible mass. Otherwise rebuild K from the potentials.
-                drift += float(lu.abs().max() + lv.abs().max())
-                if drift < _REBUILD:
-                    K.mul_(u.unsqueeze(-1)).mul_(v.unsqueeze(-2)).clamp_(min=_FLOOR)
-                    if blocked is not None:  # the floor must not give masked entries mass
-                        K.masked_fill_(blocked, 0.0)
-                    Kv = rows
-                else:
-                    K = None
-            elif w > 1.0:
-                # Roll the block back (alpha, beta and K are untouched), relax omega.
-                w = 1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0
-                Kv = None
-                continue
-            else:  # plain Sinkhorn failed in float arithmetic: log-domain steps
-                K = None
-                for _ in range(steps):
-                    alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
-                err = marginal_error(_plan(alpha, beta, C, eps, keep_r, keep_c, blocked), a, b)
+            u, v, drift = xp.ones_like(a_x), xp.ones_like(b_x), 0.0
+            err = marginal_error(K, a, b)
         prev_err = float(err.max())
         if prev_err < tol:
             break
-    K = Kv = None  # free the kernel before the plan is built
+    P = K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))  # the plan, in K's memory
+    return P, it, err
+
+
+_ABSORB = 15.0  # absorb the scalings once max log u + max log v (what a floored entry may grow by) exceeds this
+_GAUGE = 40.0  # or once a balanced scaling leaves [e^-40, e^40] (float32 overflows near e^88)
+
+
+def _floor_(K: Tensor, blocked: Tensor | None, keep_r: Tensor, keep_c: Tensor) -> None:
+    """Floor K at exp(_LOG_FLOOR) in place, keeping blocked entries and padding exactly 0."""
+    K.clamp_(min=_FLOOR)
+    if blocked is not None:
+        K.masked_fill_(blocked, 0.0)
+    _zero_padding_(K, keep_r, keep_c)
+
+
+def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
+    if not bool(keep_r.all()):
+        K.mul_(keep_r.unsqueeze(-1).to(K.dtype))
+    if not bool(keep_c.all()):
+        K.mul_(keep_c.unsqueeze(-2).to(K.dtype))
+
+
+def _solve_log(C: Tensor, a: Tensor, b: Tensor, la: Tensor, lb: Tensor, keep_r: Tensor, keep_c: Tensor, *,
+               eps: float, max_iter: int, tol: float, check_every: int,
+               blocked: Tensor | None) -> tuple[Tensor, int, Tensor]:
+    """``method="log"``: logsumexp updates only, checked every ``check_every`` iterations."""
+    alpha, beta = _log_step(torch.zeros_like(a), torch.zeros_like(b), C, eps, la, lb, blocked)
+    it = 1
+    while it < max_iter:
+        steps = min(check_every, max_iter - it)
+        it += steps
+        for _ in range(steps):
+            alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
+        if float(marginal_error(_plan(alpha, beta, C, eps, keep_r, keep_c, blocked), a, b).max()) < tol:
+            break
     P = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
     return P, it, marginal_error(P, a, b)
 
@@ -333,11 +403,13 @@ def sinkhorn(
     it = 0
     for s in range(0, B, chunk):
         sl = slice(s, s + chunk)
-        P[sl], it_s, err[sl] = _solve(
+        Ps, it_s, err[sl] = _solve(
             Cb[sl], ab[sl], bb[sl], eps=float(eps), max_iter=max_iter, tol=tol,
             check_every=check_every, omega=float(omega), method=method,
-            blocked=None if maskb is None else maskb[sl],
+            blocked=None if maskb is None else maskb[sl], out=P[sl],
         )
+        if Ps.data_ptr() != P[sl].data_ptr():  # built elsewhere (a rebuilt kernel, the log method)
+            P[sl] = Ps
         it = max(it, it_s)
     P = P.reshape(C.shape)
     if warn and not bool((err < tol).all()):
