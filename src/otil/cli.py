@@ -214,7 +214,7 @@ def _add_rescore(sub: Any) -> None:
         "  otil rescore --run runs/walker_otil --variant otil \\\n"
         "      --variant euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1 --variant pwil \\\n"
         "      --plot rescore.png")
-    rs.add_argument("--run", required=True, help="run directory of 'otil train' or 'otil rl' on states, with its "
+    rs.add_argument("--run", required=True, help="run directory of 'otil train' or 'otil rl' on DMC states or pixels, with its "
                     "checkpoint.pt")
     rs.add_argument("--demos", help="demonstration set to score against (default: the run's own; needed for an "
                     "'otil rl' run)")

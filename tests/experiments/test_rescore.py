@@ -90,7 +90,7 @@ def test_rescore_cli_prints_the_table_and_draws_the_scatter(otil_run, tmp_path, 
 @pytest.mark.parametrize("variant, message", [
     ("sil", "needs a trained discriminator; only the run.s own sil"),
     ("dac", "needs a trained DAC discriminator"),
-    ("otil,preprocessor=target_encoder", "needs the agent's encoder"),
+    ("otil,preprocessor=target_encoder", "'target_encoder' does not fit a states run; pixel runs take"),
     ("otil,cost=manhattan", "unknown cost 'manhattan'; valid: cosine"),
 ])
 def test_variants_that_cannot_be_rescored(otil_run, variant, message):
@@ -113,7 +113,7 @@ def test_runs_that_cannot_be_rescored(otil_run, tmp_path, capsys):
     cases = [
         (copy("rl", edit=lambda c: c.update(command="rl")), "made by 'otil rl'.*give the demos.*--demos"),
         (copy("demos", edit=lambda c: c.update(command="demos")), "made by 'otil demos', not 'otil train' or 'otil rl'"),
-        (copy("pix", edit=lambda c: c.update(obs="pixels")), "state runs only"),
+        (copy("pix", edit=lambda c: c.update(obs="proprio")), "works on DMC state and pixel runs"),
         (copy("norew", edit=lambda c: c.update(rewarder={})), "records no rewarder.*e.g. --variant otil"),
         (copy("nockpt", drop="checkpoint.pt"), "has no checkpoint.pt"),
         (str(tmp_path), "no config.json"),
@@ -166,3 +166,49 @@ def test_an_rl_run_is_rescored_against_the_demos_given(tmp_path, capsys):
     assert main(["rescore", "--run", out, "--frames", "0:4000", "--demos", SHIPPED_DEMOS, "--variant", "otil",
                  "--no-progress"]) == 0
     assert "| otil | otil |" in capsys.readouterr().out
+
+
+def test_pixel_replay_episodes_are_the_served_stacks_of_the_last_episodes():
+    # frames stored once (and padded, as DrQ-v2's replay stores them): each episode's next_obs stacks come back
+    from otil.data import PixelReplayBuffer
+    from otil.experiments.rescore import pixel_replay_episodes
+
+    rng, k = np.random.default_rng(0), 3
+    rb = PixelReplayBuffer(capacity=28, frame_shape=(3, 8, 8), action_shape=(1,), frame_stack=k, shift=4)
+    lengths, served = [6, 9, 7, 8, 5, 9], []
+    for T in lengths:
+        frames = rng.integers(0, 255, size=(T + 1, 3, 8, 8), dtype=np.uint8)
+        pad = np.concatenate([frames[:1]] * (k - 1) + [frames])
+        stacks = np.stack([np.concatenate(pad[t:t + k]) for t in range(T + 1)])
+        served.append(stacks[1:])
+        rb.add_episode(obs=stacks[:-1], action=np.zeros((T, 1), np.float32), reward=np.zeros(T, np.float32),
+                       next_obs=stacks[1:], terminated=False)
+    got = pixel_replay_episodes(rb.state_dict(), lengths, frame_stack=k, frame_size=8)
+    # 28 transitions hold the last 3 episodes whole (22; with the one before, 29); the 50 frames wrapped the
+    # 44-frame ring, so its indices are taken modulo
+    assert len(got) == 3 and rb.frames_written > rb.frame_cap
+    for g, want in zip(got, served[3:]):
+        np.testing.assert_array_equal(g, want)
+    with pytest.raises(RescoreError, match="16 pixels wide, not 20"):
+        pixel_replay_episodes(rb.state_dict(), lengths, frame_stack=k, frame_size=20)
+
+
+def test_a_pixel_rl_run_is_rescored_with_random_and_final_encoders(tmp_path):
+    from otil.data.demos import save_demos
+    from otil.train.run import rl
+
+    out = str(tmp_path / "pix")
+    rl(env_id="dmc:cartpole_swingup", obs="pixels", out=out, frames=4000, eval_every=4000, eval_episodes=1,
+       progress=False, hidden_dim=16, seed_frames=4000, env_kwargs={"action_repeat": 8, "size": 24})
+    rng = np.random.default_rng(0)
+    demos = str(tmp_path / "demos.npz")
+    save_demos(demos, env_id="dmc:cartpole_swingup", states=[np.zeros((31, 5), np.float32)] * 2,
+               actions=[np.zeros((30, 1), np.float32)] * 2, rewards=[np.ones(30)] * 2, action_repeat=8,
+               pixels=[rng.integers(0, 255, size=(31, 3, 24, 24), dtype=np.uint8)] * 2)
+    res = rescore(out, frames="0:4000", demos=demos, progress=False,
+                  variants=[parse_variant("random=otil,preprocessor=random_encoder"), parse_variant("final=otil")])
+    assert res["episodes"] == 4 and [r["label"] for r in res["rows"]] == ["random", "final"]
+    assert all(np.isfinite(r["returns"]).all() and r["returns"].std() > 0 for r in res["rows"])
+    with pytest.raises(RescoreError, match="preprocessor 'agent_standardize' does not fit a pixels run"):
+        rescore(out, frames="0:4000", demos=demos, progress=False,
+                variants=[parse_variant("otil,preprocessor=agent_standardize")])

@@ -33,8 +33,12 @@ for their preprocessor:
   reward applied to past episodes, so it is not what each episode was trained
   on.
 
-Encoder preprocessors and pixel runs are not supported: a state run's replay
-holds each episode's observations, while the pixel replay keeps frames only.
+Pixel runs (DMC): the pixel replay keeps each frame once, so each stored
+episode's observation stacks are rebuilt from its frames (`pixel_replay_episodes`).
+Encoder preprocessors there: ``random_encoder`` (a fresh network, as a run's reward
+is before its first sync), ``tcn_encoder`` (trained on the demos' frames first,
+`otil.rewards.pretrain`), and ``target_encoder`` / ``encoder``, which embed with the
+run's agent encoder as checkpointed (the reward as it would be after a sync then).
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ import numpy as np
 from otil.rewards.presets import OVERRIDE_TYPES
 from otil.train import checkpoint as ckpt
 
-_UNSUPPORTED_PRE = ("target_encoder", "encoder", "random_encoder")
+_AGENT_PRE = ("target_encoder", "encoder", "random_encoder")  # embed with (a copy of) the agent's encoder
 
 
 class RescoreError(ValueError):
@@ -123,6 +127,38 @@ def replay_episodes(replay: dict[str, Any], lengths: list[int]) -> list[np.ndarr
     return episodes[::-1]
 
 
+def pixel_replay_episodes(replay: dict[str, Any], lengths: list[int], *, frame_stack: int,
+                          frame_size: int) -> list[np.ndarray]:
+    """`replay_episodes` for a saved `otil.data.PixelReplayBuffer`: each episode's ``next_obs`` stacks
+    ``(T, frame_stack * c, frame_size, frame_size)``, rebuilt from its frames (padded frames are cropped
+    back to their centre).
+
+    The saved ring holds ``min(frames written, ring size)`` frames, so ring indices are taken modulo
+    that count: when the ring has wrapped it is the ring size, and before, no index reaches it.
+    """
+    size, pos = int(replay["size"]), int(replay["pos"])
+    order = np.roll(np.arange(size), -pos)
+    steps_left = np.asarray(replay["steps_left"])[order]
+    ep_start, offset = np.asarray(replay["ep_start"])[order], np.asarray(replay["offset"])[order]
+    frames = np.asarray(replay["frames"])
+    s = (frames.shape[-1] - frame_size) // 2
+    if s < 0 or frames.shape[-1] - 2 * s != frame_size:
+        raise RescoreError(f"the replay's frames are {frames.shape[-1]} pixels wide, not {frame_size} (+ padding)")
+    cap = len(frames)
+    episodes: list[np.ndarray] = []
+    stop = size
+    for length in reversed(lengths):
+        start = stop - length
+        if start < 0 or steps_left[start] != length or steps_left[stop - 1] != 1:
+            break
+        st, off = ep_start[start:stop], offset[start:stop] + 1  # next_obs_t ends at frame t + 1
+        idx = np.stack([(st + np.maximum(off - j, 0)) % cap for j in range(frame_stack - 1, -1, -1)], axis=1)
+        stacks = frames[idx][..., s:s + frame_size, s:s + frame_size]  # (T, k, c, size, size)
+        episodes.append(stacks.reshape(length, -1, frame_size, frame_size))
+        stop = start
+    return episodes[::-1]
+
+
 def _run_rewarder_variant(cfg: dict[str, Any]) -> Variant | None:
     r = cfg.get("rewarder") or {}
     if cfg.get("method") == "dac" and r.get("method") == "dac":
@@ -181,12 +217,13 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     if command not in ("train", "rl"):
         raise RescoreError(f"{run_dir} was made by 'otil {command}', not 'otil train' or 'otil rl': it has no "
                            "episodes of a task to rescore")
-    if cfg.get("obs") != "states":
-        raise RescoreError(f"{run_dir} learns from {cfg.get('obs')}; rescore works on state runs only "
-                           "(the pixel replay keeps frames, not each episode's observations)")
+    obs = cfg.get("obs")
+    if obs not in ("states", "pixels") or cfg["args"]["env_id"].startswith("atari:"):
+        raise RescoreError(f"{run_dir} learns from {obs} ({cfg['args']['env_id']}); rescore works on DMC state "
+                           "and pixel runs")
     if not os.path.exists(ckpt_path):
         raise RescoreError(f"{run_dir} has no {ckpt.CHECKPOINT} (runs write one every --checkpoint-every frames and at the end)")
-    setting = cfg.get("setting") or setting_of(cfg["args"]["env_id"], "states")  # an rl run's config has none
+    setting = cfg.get("setting") or setting_of(cfg["args"]["env_id"], obs)  # an rl run's config has none
     own = _run_rewarder_variant(cfg)
     variants = list(variants) if variants else ([own] if own else [])
     if not variants:
@@ -199,12 +236,13 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
                                    "(saved in its checkpoint) can be rescored")
             continue
         try:
-            pre = resolve_config(v.preset, pixels=False, setting=setting, overrides=v.overrides)["preprocessor"]
+            pre = resolve_config(v.preset, pixels=obs == "pixels", setting=setting, overrides=v.overrides)["preprocessor"]
         except RewarderInputError as exc:
             raise RescoreError(f"variant {v.label!r}: {exc}") from exc
-        if pre in _UNSUPPORTED_PRE:
-            raise RescoreError(f"variant {v.label!r}: preprocessor {pre!r} needs the agent's encoder; rescore supports "
-                               "identity, expert_standardize, agent_standardize and (the run's own) discriminator")
+        if (pre in _AGENT_PRE or pre == "tcn_encoder") != (obs == "pixels"):
+            raise RescoreError(f"variant {v.label!r}: preprocessor {pre!r} does not fit a {obs} run; pixel runs take "
+                               f"{', '.join(_AGENT_PRE)} and tcn_encoder, state runs identity, expert_standardize, "
+                               "agent_standardize and (the run's own) discriminator")
         if pre == "discriminator" and (own is None or (v.preset, v.overrides) != (own.preset, own.overrides)):
             raise RescoreError(f"variant {v.label!r} needs a trained discriminator; only the run's own sil rewarder "
                                "(saved in its checkpoint) can be rescored")
@@ -214,7 +252,12 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
     state = ckpt.load(ckpt_path)
     rows = rows[: int(state["counters"]["episode"])]  # the log may run past an older checkpoint
     lengths = [int(r["length"]) for r in rows]
-    stored = replay_episodes(state["replay"], lengths)
+    if obs == "pixels":
+        env_kwargs = cfg["args"].get("env_kwargs") or {}
+        stored = pixel_replay_episodes(state["replay"], lengths, frame_stack=int(env_kwargs.get("frame_stack", 3)),
+                                       frame_size=int(env_kwargs.get("size", 84)))
+    else:
+        stored = replay_episodes(state["replay"], lengths)
     first = len(rows) - len(stored)
     end_frames = np.array([int(r["frame"]) for r in rows[first:]])
     lo, hi = frames if isinstance(frames, tuple) else _frames_window(frames)
@@ -244,7 +287,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         demos = demos_cfg["path"]
     repeat = max(int(rows[0]["frame"]) // max(int(rows[0]["step"]), 1), 1)
     try:  # another task's or observation type's demos are refused here, naming both
-        demo_set = load_demos(demos, obs="states", env_id=cfg["args"]["env_id"], action_repeat=repeat)
+        demo_set = load_demos(demos, obs=obs, env_id=cfg["args"]["env_id"], action_repeat=repeat)
     except DemoError as exc:
         raise RescoreError(str(exc)) from exc
 
@@ -257,9 +300,17 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         out_rows.append(row("logged", "as trained", np.array([float(rows[i]["imitation_return"]) for i in idx]), None))
     seed = int(cfg["args"].get("seed", 0))
     bar = tqdm(total=len(variants) * len(episodes), unit="episode", disable=not progress, desc="rescore")
+    agent = None
+    if obs == "pixels":  # the agent as checkpointed (with its episodes), for the variants that embed with its encoder
+        from otil.train.run import build, run_env_kwargs
+
+        args = cfg["args"]
+        agent = build(env_id=args["env_id"], obs=obs, frames=1000, seed=seed, device=device,
+                      agent_overrides=cfg["agent_config"], env_kwargs=run_env_kwargs(args), backbone=cfg.get("agent"))[2]
+        agent.load_state_dict(state["agent"])
     for v in variants:
-        # as otil train builds it; no agent: the encoder preprocessors were refused above
-        rewarder = make_method_rewarder(v.preset, demo_set, agent=None, setting=setting, device=device,
+        # as otil train builds it
+        rewarder = make_method_rewarder(v.preset, demo_set, agent=agent, setting=setting, device=device,
                                         seed=seed, overrides=v.overrides, env_id=cfg["args"]["env_id"])
         if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])

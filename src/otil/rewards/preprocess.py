@@ -15,7 +15,8 @@ Life cycle, driven by `otil.rewards.Rewarder`:
 
 Names (``PREPROCESSORS``): identity, expert_standardize (Eq. 2, PWIL),
 agent_standardize (Eq. 9, OTIL from states), target_encoder (Eq. 10, OTIL from
-pixels), encoder, random_encoder, discriminator (SIL).
+pixels), encoder, random_encoder, tcn_encoder (an encoder pretrained on the
+demos' frames, `otil.rewards.pretrain`), discriminator (SIL).
 """
 
 from __future__ import annotations
@@ -247,6 +248,36 @@ class EncoderPreprocessor(Preprocessor):
             self.net.load_state_dict(state["net"])
 
 
+class TCNPreprocessor(EncoderPreprocessor):
+    """``tcn_encoder``: an encoder trained on the demos' frames when the rewarder is built, by single-view
+    time-contrastive learning (`otil.rewards.pretrain`), then frozen: the embedding means something from
+    the first agent episode, before the agent's own encoder has learned anything."""
+
+    def __init__(self, *, seed: int = 0, device: str | torch.device = "cpu", steps: int = 400) -> None:
+        super().__init__(mode="random_encoder", seed=seed, device=device)
+        self.name, self.steps = "tcn_encoder", steps
+        self.pretrain_info: dict[str, Any] = {}
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        if self.net is None:
+            from otil.rewards.pretrain import describe, train_tcn
+
+            net, losses = train_tcn([np.asarray(d) for d in demos], steps=self.steps, seed=self.seed)
+            self.net, self.pretrain_info = net.to(self.device), describe(losses)
+            self.version += 1
+
+    def sync(self, encoder: nn.Module) -> None:
+        return  # its own encoder, fixed: the agent's is not used
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"version": self.version, "net": None if self.net is None else self.net.state_dict(),
+                "pretrain": dict(self.pretrain_info)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.pretrain_info = dict(state.get("pretrain") or {})
+
+
 class Discriminator(Preprocessor):
     """SIL's adversarially trained features (Papagiannis & Li 2020).
 
@@ -334,6 +365,7 @@ PREPROCESSORS = (
     "target_encoder",
     "encoder",
     "random_encoder",
+    "tcn_encoder",
 )
 
 
@@ -354,6 +386,8 @@ def make_preprocessor(
         return AgentStandardize(update_every=update_every, device=device)
     if name in ("target_encoder", "encoder", "random_encoder"):
         return EncoderPreprocessor(mode=name, encoder=encoder, seed=seed, device=device)
+    if name == "tcn_encoder":
+        return TCNPreprocessor(seed=seed, device=device)
     if name == "discriminator":
         return Discriminator(net=encoder, seed=seed, device=device)
     raise RewarderInputError(f"unknown preprocessor {name!r}; valid: {', '.join(PREPROCESSORS)}")
