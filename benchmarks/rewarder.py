@@ -1,6 +1,6 @@
 """Rewarder benchmark: otil's batched Sinkhorn against ROT's per-demo POT loop, and scaling.
 
-Run:  python benchmarks/rewarder.py [--quick] [--out docs/benchmarks-rewarder.md]
+Run:  python benchmarks/rewarder.py [--quick] [--headline-only] [--threads 1] [--out FILE]
 
 1. Headline (side by side, one process): the ``otil`` preset (agent
    standard-scaling, cosine cost, Sinkhorn at eps = 0.01, top-3) on
@@ -11,9 +11,8 @@ Run:  python benchmarks/rewarder.py [--quick] [--out docs/benchmarks-rewarder.md
    better accuracy. Then POT's batched solver (``ot.batch.solve_batch``, log domain,
    all N problems in one float32 torch call), with otil's tolerance set to
    the marginal error POT reaches.
-2. The first Sinkhorn step (log domain): otil's floored logsumexp against
-   torch.logsumexp, which it replaced, on the headline's trajectories and on
-   the shipped demo sets (demo 0 against the others), same rewards.
+2. ROT's loop against the otil preset, side by side, on the headline's
+   trajectories and on the shipped demo sets (demo 0 against the others).
 3. Scaling: T in {250, 500, 1000, 2000} x N in {1, 10, 50} for the sinkhorn,
    emd and greedy solvers through the rewarder: wall time and the peak memory
    the call adds, in units of one N x T x T float32 cost tensor. Each cell runs
@@ -24,7 +23,6 @@ Run:  python benchmarks/rewarder.py [--quick] [--out docs/benchmarks-rewarder.md
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import platform
@@ -140,16 +138,12 @@ def headline(repeats: int) -> dict:
             "pot": pot_rows}
 
 
-def log_step(h: dict, repeats: int) -> list[dict]:
-    """The otil preset with its floored logsumexp against torch.logsumexp in the first (log-domain) step:
-    on the headline's trajectories, and on each shipped demo set (demo 0 scored against the others)."""
+def shipped_cases(h: dict, repeats: int) -> list[dict]:
+    """ROT's loop against the otil preset, side by side, on the headline's trajectories and on each shipped
+    demo set (demo 0 scored against the others, plans close to a permutation: the hard case)."""
     from otil.data import load_demos
     from otil.rewards import make_rewarder
 
-    import torch
-
-    sk = importlib.import_module("otil.ot.sinkhorn")
-    floored = sk._logsumexp_
     cases = [("synthetic (the headline's)", h["agent"], h["demos"])]
     for task in ("cartpole_swingup", "walker_walk", "cheetah_run"):
         path = os.path.join(HERE, "..", "data", "demos", f"{task}.npz")
@@ -158,17 +152,11 @@ def log_step(h: dict, repeats: int) -> list[dict]:
             cases.append((f"{task} demos: demo 0 against the other {len(obs) - 1}", obs[0], obs[1:]))
     rows = []
     for label, agent, demos in cases:
+        t_rot, (r_rot, _) = timed(lambda: rot_loop(agent, demos), repeats)
         rewarder = make_rewarder("otil", demos, eps=0.01)
-        t_new, r_new = timed(lambda: rewarder(agent), repeats)
-        # otil before 2026-12-15: torch.logsumexp, slow on CPU when exp's results fall in float32's
-        # denormal range (arguments about -87 to -104)
-        sk._logsumexp_ = lambda x, dim, blocked=None: torch.logsumexp(x, dim=dim)  # the preset has no mask
-        try:
-            t_old, r_old = timed(lambda: rewarder(agent), repeats)
-        finally:
-            sk._logsumexp_ = floored
-        rows.append({"label": label, "t_old": t_old, "t_new": t_new, "iters": rewarder.last_info["iterations"],
-                     "gap": float(np.abs(np.asarray(r_new) - np.asarray(r_old)).max())})
+        t, r = timed(lambda: rewarder(agent), repeats)
+        rows.append({"label": label, "t_rot": t_rot, "t": t, "iters": rewarder.last_info["iterations"],
+                     "gap": float(np.abs(np.asarray(r) - r_rot).max() / np.abs(r_rot).max())})
     return rows
 
 
@@ -210,8 +198,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a smaller scaling grid")
     ap.add_argument("--out", help="also write the Markdown tables to this file")
+    ap.add_argument("--headline-only", action="store_true", help="the side-by-side tables only, no scaling grid")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     args = ap.parse_args()
     import torch
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
 
     lines = [
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
@@ -247,16 +240,21 @@ def main() -> None:
                          f"{row['err_otil']:.1e} | **{row['t'] / row['t_otil']:.2f}x** | {row['gap']:.1%} |")
     lines += [
         "",
-        "### The first, log-domain Sinkhorn step: otil's floored logsumexp against `torch.logsumexp`",
+        "### ROT's loop against the otil preset on the shipped demo sets",
         "",
-        "| trajectories | iterations | with torch.logsumexp (ms) | floored (ms) | speed-up | largest reward difference |",
+        "| trajectories | ROT loop (ms) | otil (ms) | otil iterations | speed-up | largest reward difference |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    for row in log_step(h, 3 if args.quick else 5):
-        lines.append(f"| {row['label']} | {row['iters']} | {row['t_old'] * 1e3:.1f} | {row['t_new'] * 1e3:.1f} | "
-                     f"{row['t_old'] / row['t_new']:.2f}x | {row['gap']:.1e} |")
+    for row in shipped_cases(h, 3 if args.quick else 5):
+        lines.append(f"| {row['label']} | {row['t_rot'] * 1e3:.1f} | {row['t'] * 1e3:.1f} | {row['iters']} | "
+                     f"**{row['t_rot'] / row['t']:.2f}x** | {row['gap']:.1%} |")
     lines.append("")
     print("\n".join(lines), flush=True)
+    if args.headline_only:
+        if args.out:
+            with open(args.out, "w") as f:
+                f.write("\n".join(lines) + "\n")
+        return
     Ts = [250, 500, 1000] if args.quick else [250, 500, 1000, 2000]
     Ns = [1, 10] if args.quick else [1, 10, 50]
     table = [

@@ -68,6 +68,17 @@ def test_a_file_of_flags_fills_what_the_command_line_does_not_give(tmp_path, nam
     assert args["eval_episodes"] == 1 and args["eval_every"] == 10_000  # a flag; the default where neither says
 
 
+def test_agent_pairs_of_the_command_line_merge_with_the_files_key_by_key(tmp_path):
+    # --agent on the command line used to replace the file's whole agent table (a preset's settings were lost)
+    path = tmp_path / "c.toml"
+    path.write_text('env = "dmc:cartpole_swingup"\nhidden-dim = 32\nseed-frames = 1000\n'
+                    '[agent]\ntau = 0.02\nupdate_every = 4\n')
+    out = str(tmp_path / "r")
+    assert main(["rl", "--config", str(path), "--agent", "update_every=3", "--agent", "nstep=2", "--frames", "1000",
+                 "--eval-episodes", "1", "--out", out, "--no-progress"]) == 0
+    assert cfg(out)["args"]["agent_overrides"] == {"tau": 0.02, "update_every": 3, "nstep": 2}
+
+
 @pytest.mark.parametrize("text, message", [
     ("bogus: 1\n", "unknown setting(s) bogus for otil rl; valid:"),
     ("obs: sideways\n", "obs must be one of states, pixels, got 'sideways'"),

@@ -213,15 +213,18 @@ def _add_rescore(sub: Any) -> None:
         "  otil rescore --run runs/walker_rl --demos data/demos/walker_walk.npz --variant otil --variant pwil\n"
         "  otil rescore --run runs/walker_otil --variant otil \\\n"
         "      --variant euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1 --variant pwil \\\n"
-        "      --plot rescore.png")
+        "      --plot rescore.png\n"
+        "  otil rescore --run runs/cartpole_pixels_rl --demos cartpole_64.npz --frames 0:40000 \\\n"
+        "      --variant random=otil,preprocessor=random_encoder --variant otil --variant tcn=otil,preprocessor=tcn_encoder\n"
+        "      (pixels: a random encoder, the run's checkpointed agent encoder, one trained on the demos' frames)")
     rs.add_argument("--run", required=True, help="run directory of 'otil train' or 'otil rl' on DMC states or pixels, with its "
                     "checkpoint.pt")
     rs.add_argument("--demos", help="demonstration set to score against (default: the run's own; needed for an "
                     "'otil rl' run)")
     rs.add_argument("--variant", action="append", metavar="[LABEL=]PRESET[,key=value...]",
-                    help="a rewarder to score with (repeatable). PRESET: otil, pwil, sil, gwil, gdtw, or dac (a dac "
-                    "run's own discriminator); keys: preprocessor, cost, solver, squash, aggregate, top_k, scale, beta, "
-                    "eps, num_demos, update_every, subsample, max_iter, tol. Default: the run's own rewarder")
+                    help="a rewarder to score with (repeatable). PRESET: any of otil train's --method presets, or dac (a dac "
+                    "run's own discriminator); keys: any reward override (preprocessor, cost, solver, squash, aggregate, "
+                    "top_k, scale, eps, ...). Default: the run's own rewarder")
     rs.add_argument("--frames", metavar="START:END", help="the episodes that ended in (START, END] frames "
                     "(default: the last third of the stored episodes)")
     rs.add_argument("--plot", metavar="PNG", help="write a scatter of imitation against true return per rewarder")

@@ -16,7 +16,8 @@ A file is JSON, YAML (``.yaml`` / ``.yml``) or TOML (``.toml``), in one of two f
 
 - **a shipped preset by name** (`SHIPPED`: ``--config pixels-cpu``), a flags file that comes with otil.
 
-A flag given on the command line wins over the file; the file wins over the defaults.
+A flag given on the command line wins over the file; the file wins over the defaults. ``--agent`` and
+``--dac`` pairs merge with the file's, key by key (the command line's value wins for a key in both).
 """
 
 from __future__ import annotations
@@ -183,11 +184,13 @@ def apply_config(args: argparse.Namespace, argv: list[str], *, reward_flags: dic
                          f"valid: {valid}")
     given = given_dests(parser, argv)
     for dest, value in settings.items():
-        if dest in given:
-            continue
         action = actions[dest]
         if dest in ("agent", "dac") and value is not None:
-            value = _pairs(value, dest)
+            # KEY=VALUE lists merge: the file's pairs first, the command line's after them (a key given on
+            # both takes the command line's value, since the later pair wins)
+            value = _pairs(value, dest) + (list(getattr(args, dest) or []) if dest in given else [])
+        elif dest in given:
+            continue
         else:
             value = _typed(args.config, dest, action, value)
         if action.choices is not None and value is not None and value not in action.choices:
