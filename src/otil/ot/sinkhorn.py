@@ -15,8 +15,9 @@ number, so the textbook iteration underflows to 0 / 0. We iterate on a
 "Stabilized sparse scaling algorithms for entropy regularized transport
 problems"). The first potentials are two c-transforms (row and column maxima
 of -C / eps), so K starts at most 1 with an entry 1 in every row and column.
-The scalings u, v of the plan diag(u) K diag(v) are absorbed into the
-potentials and K once they leave [e^-10, e^10], so nothing overflows; entries
+The scalings u, v of the plan diag(u) K diag(v) are balanced (u c, v / c is
+the same plan) and absorbed into the potentials and K once a floored entry
+could grow by e^15 or a scaling leaves [e^-40, e^40], so nothing overflows; entries
 below exp(-60) are held at exp(-60) (their mass is < 1e-26) so the
 matrix-vector products never touch denormal numbers, which are slow on x86
 (the log-domain steps floor their terms the same way, for the same reason,
@@ -156,8 +157,8 @@ def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, b
     alpha_i = -max_j (-C_ij / eps), then beta_j = -max_i (alpha_i - C_ij / eps) (units of eps), so that
     K_ij = exp(alpha_i + beta_j - C_ij / eps) is at most 1 with an entry exactly 1 in every row and every
     column: the scaling iterations start from a kernel in which all rows and columns carry mass, whatever
-    the scale of C / eps. (A log-domain Sinkhorn step does the same with two logsumexps; these are two
-    max-reductions: measured 3x cheaper, docs/benchmarks.md.) Padded rows and columns, and blocked
+    the scale of C / eps. (A log-domain Sinkhorn step does the same with two logsumexps, each with an exp
+    pass; these are two max-reductions.) Padded rows and columns, and blocked
     entries, are exactly 0 in K; other entries are floored at exp(_LOG_FLOOR).
     """
     S = torch.mul(C, -1.0 / eps, out=out) if out is not None else C.mul(-1.0 / eps)
@@ -173,7 +174,7 @@ def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, b
     beta = S.amax(-2).neg_()
     beta = torch.where(torch.isfinite(beta), beta, torch.zeros_like(beta))
     S.add_(beta.unsqueeze(-2))
-    # -inf (padding, blocked) stays -inf through the clamp's floor only where it is masked again below
+    # the clamp lifts -inf (padding, blocked) to the floor: those entries are zeroed again after the exp
     zero = torch.isneginf(S) if (blocked is not None or not bool(keep_r.all() and keep_c.all())) else None
     S.clamp_(min=_LOG_FLOOR).exp_()
     if zero is not None:
@@ -210,8 +211,8 @@ def _solve(
 
     # The kernel and the scalings u, v, with the plan diag(u) K diag(v). The scalings are absorbed into the
     # potentials and K (three passes over K) only when they have grown large (_ABSORB, _GAUGE), not after
-    # every block: measured, absorbing after every block (and the rebuilds it led to) was a quarter of an
-    # otil states reward.
+    # every block: profiled, absorbing after every block (and the rebuilds it led to) took about a sixth of
+    # an otil states reward.
     alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
     Kx = K.numpy() if cpu else K
     u, v = xp.ones_like(a_x), xp.ones_like(b_x)
