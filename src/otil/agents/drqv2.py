@@ -1,8 +1,8 @@
 """DrQ-v2 (Yarats et al. 2021) for DMC from pixels, and its DDPG form for states.
 
 DDPG with: DrQ-v2's conv encoder trained by the critic loss only; random-shift
-augmentation (pad 4, random crop: an integer crop, done as one gather, see
-`random_shift`);
+augmentation (pad 4, random crop at an integer offset: done by the replay at
+sampling, `otil.data.pixel_replay` with ``shift=4``, or by `random_shift`);
 n-step returns (the replay's ``nstep``, 3); clipped double Q; a deterministic
 actor with scheduled exploration noise, std = linear(1.0 -> 0.1 over
 ``std_schedule_steps`` agent steps), clipped at 0.3 in the target policy
@@ -75,9 +75,9 @@ class DrQv2Config:
     critic (``otil train --init-from``) learns the new reward before the policy moves (ORCA's authors: 12000)"""
 
     precision: str = "auto"
-    """the conv encoder's arithmetic: ``bfloat16`` (autocast; weights, gradients and Adam stay float32) or
-    ``float32``; ``auto``: bfloat16 where it is native (`otil.device.bf16_is_native`), else float32. A run
-    records the value it resolved to."""
+    """the arithmetic of the conv encoder and the trunks' first Linear: ``bfloat16`` (autocast; weights,
+    gradients and Adam stay float32) or ``float32``; ``auto``: bfloat16 where it is native
+    (`otil.device.bf16_is_native`), else float32. A run records the value it resolved to."""
 
     @classmethod
     def cpu(cls, **kw: Any) -> "DrQv2Config":

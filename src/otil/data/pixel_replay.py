@@ -17,9 +17,10 @@ frames are stored edge-padded by s on each side, and `sample` returns every
 stack cropped at an offset drawn uniformly from {0, ..., 2s}^2, one offset per
 stack (the k frames of a stack move together), obs and next_obs drawn
 independently, as DrQ-v2's ``aug(obs)`` and ``aug(next_obs)``. The crop is a
-strided view of the ring, so it costs no more than the unshifted gather:
-measured (`benchmarks/pixels.py`) about 25x cheaper than replicate-padding
-and cropping each sampled batch (a pass of small strided copies).
+strided view of the ring, so it costs no more than the unshifted gather
+(measured, one thread, batch 128 at 64 px: 0.7 ms, against 18 ms for a
+gather crop of the sampled batch). The padding adds (1 + 2s/H)^2 - 1 to the
+frames' memory: 21% at 84 px with s = 4.
 """
 
 from __future__ import annotations
@@ -95,8 +96,7 @@ class PixelReplayBuffer:
         if not s:
             self.frames[fidx] = frames
             return
-        padded = np.pad(frames, ((0, 0), (0, 0), (s, s), (s, s)), mode="edge")
-        self.frames[fidx] = padded
+        self.frames[fidx] = np.pad(frames, ((0, 0), (0, 0), (s, s), (s, s)), mode="edge")
 
     def _stack(self, start: np.ndarray, offset: np.ndarray, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """Stacks ending at frame ``offset`` of episodes starting at ring index ``start``, cropped at (dy, dx)."""
