@@ -114,3 +114,20 @@ def test_a_bfloat16_update_tracks_the_float32_one_on_the_same_batch():
     assert losses[0] == pytest.approx(losses[1], rel=0.02)
     for p, q in zip(agents[0].encoder.parameters(), agents[1].encoder.parameters()):
         assert torch.allclose(p, q, atol=1e-3)
+
+
+def test_a_pixel_run_made_before_precision_existed_resumes_in_float32(tmp_path):
+    import json
+    import os
+
+    from otil.train.run import resume_args, rl
+
+    out = str(tmp_path / "pix")
+    rl(env_id="dmc:cartpole_swingup", obs="pixels", out=out, frames=1000, eval_every=1000, eval_episodes=1,
+       progress=False, hidden_dim=8, seed_frames=1000, env_kwargs={"action_repeat": 8, "size": 24})
+    path = os.path.join(out, "config.json")
+    cfg = json.load(open(path))
+    assert resume_args(out, "rl")["agent_overrides"].get("precision") is None  # recorded: resumes as it ran
+    del cfg["agent_config"]["precision"]  # as an older otil wrote it
+    json.dump(cfg, open(path, "w"))
+    assert resume_args(out, "rl")["agent_overrides"]["precision"] == "float32"

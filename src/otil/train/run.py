@@ -400,6 +400,11 @@ def check_run_args(args: dict[str, Any], path: str) -> None:
 def resume_args(run_dir: str, command: str, frames: int | None = None, device: str | None = None) -> dict[str, Any]:
     """`run_args`, with the frame budget and the torch device replaced by ``frames`` / ``device`` when given."""
     args = run_args(run_dir, command)
+    with open(os.path.join(run_dir, "config.json")) as f:
+        cfg = json.load(f)
+    if cfg.get("agent") == "drqv2" and "precision" not in (cfg.get("agent_config") or {}):
+        # a DrQ-v2 pixel run made before DrQv2Config.precision ran in float32: it goes on in float32, not "auto"
+        args = {**args, "agent_overrides": {**(args.get("agent_overrides") or {}), "precision": "float32"}}
     return {**args, **({} if frames is None else {"frames": frames}), **({} if device is None else {"device": device})}
 
 
