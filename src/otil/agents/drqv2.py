@@ -89,7 +89,7 @@ class DrQv2Config:
 SHIFT_PAD = 4
 
 
-def random_shift(x: Tensor, pad: int = SHIFT_PAD) -> Tensor:
+def random_shift(x: Tensor, pad: int = SHIFT_PAD, generator: torch.Generator | None = None) -> Tensor:
     """DrQ-v2's augmentation: replicate-pad by ``pad`` and take a random crop of the original size.
 
     DrQ-v2 does it with one bilinear ``grid_sample`` whose sampling points fall on pixel centres shifted by
@@ -101,7 +101,7 @@ def random_shift(x: Tensor, pad: int = SHIFT_PAD) -> Tensor:
     this is the path for batches from elsewhere.
     """
     n, _, h, w = x.shape
-    shift = torch.randint(0, 2 * pad + 1, size=(n, 2), device=x.device)
+    shift = torch.randint(0, 2 * pad + 1, size=(n, 2), device=x.device, generator=generator)
     rows = (shift[:, :1] - pad + torch.arange(h, device=x.device)).clamp_(0, h - 1)  # (n, h)
     cols = (shift[:, 1:] - pad + torch.arange(w, device=x.device)).clamp_(0, w - 1)  # (n, w)
     n_idx = torch.arange(n, device=x.device)[:, None, None]

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from otil.agents.drqv2 import random_shift
 from otil.device import resolve_precision
 from otil.nn import ConvEncoder
 from otil.rewards.errors import RewarderInputError
@@ -47,15 +48,6 @@ class TCNEncoder(nn.Module):
 
     def forward(self, obs: Tensor) -> Tensor:
         return self.trunk(self.conv(obs))
-
-
-def _crops(frames: Tensor, pad: int, gen: torch.Generator) -> Tensor:
-    """Random-shift crops of uint8 frames (N, C, H, W): replicate pad by ``pad``, crop at a uniform offset."""
-    n, _, h, w = frames.shape
-    shift = torch.randint(0, 2 * pad + 1, (n, 2), generator=gen)
-    rows = (shift[:, :1] - pad + torch.arange(h)).clamp_(0, h - 1)
-    cols = (shift[:, 1:] - pad + torch.arange(w)).clamp_(0, w - 1)
-    return frames[torch.arange(n)[:, None, None], :, rows[:, :, None], cols[:, None, :]].permute(0, 3, 1, 2)
 
 
 def train_tcn(videos: list[np.ndarray], *, steps: int = 400, videos_per_step: int = 4, anchors: int = 16,
@@ -94,7 +86,7 @@ def train_tcn(videos: list[np.ndarray], *, steps: int = 400, videos_per_step: in
             tp = torch.where(tp == t, (t - off).clamp(0, len(v) - 1), tp)  # at an end: the other side
             batch += [v[t], v[tp]]
             times.append(t)
-        frames = _crops(torch.cat(batch), pad, gen)
+        frames = random_shift(torch.cat(batch), pad, generator=gen)
         z = F.normalize(net(frames), dim=-1).reshape(videos_per_step, 2, anchors, -1)
         s = z[:, 0] @ z[:, 1].transpose(-1, -2) / temperature  # (V, A, A): anchors x positives, per video
         tt = torch.stack(times)
