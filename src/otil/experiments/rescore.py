@@ -112,19 +112,26 @@ def replay_episodes(replay: dict[str, Any], lengths: list[int]) -> list[np.ndarr
     ``steps_left`` cannot show, so each episode is matched against its logged
     length and the first mismatch (going back in time) ends the list.
     """
+    order, spans = _stored_spans(replay, lengths)
+    next_obs = np.asarray(replay["next_obs"])[order]
+    return [next_obs[start:stop] for start, stop in spans]
+
+
+def _stored_spans(replay: dict[str, Any], lengths: list[int]) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The ring's transitions oldest first (indices), and the (start, stop) of its intact last episodes in that
+    order, oldest first (see `replay_episodes`)."""
     size, pos = int(replay["size"]), int(replay["pos"])
     order = np.roll(np.arange(size), -pos)  # not yet full: pos == size, and this is the identity
     steps_left = np.asarray(replay["steps_left"])[order]
-    next_obs = np.asarray(replay["next_obs"])[order]
-    episodes: list[np.ndarray] = []
+    spans: list[tuple[int, int]] = []
     stop = size
     for length in reversed(lengths):
         start = stop - length
         if start < 0 or steps_left[start] != length or steps_left[stop - 1] != 1:
             break  # the oldest episode lost its start to the ring (or the log and the buffer disagree)
-        episodes.append(next_obs[start:stop])
+        spans.append((start, stop))
         stop = start
-    return episodes[::-1]
+    return order, spans[::-1]
 
 
 def pixel_replay_episodes(replay: dict[str, Any], lengths: list[int], *, frame_stack: int,
@@ -136,27 +143,20 @@ def pixel_replay_episodes(replay: dict[str, Any], lengths: list[int], *, frame_s
     The saved ring holds ``min(frames written, ring size)`` frames, so ring indices are taken modulo
     that count: when the ring has wrapped it is the ring size, and before, no index reaches it.
     """
-    size, pos = int(replay["size"]), int(replay["pos"])
-    order = np.roll(np.arange(size), -pos)
-    steps_left = np.asarray(replay["steps_left"])[order]
+    order, spans = _stored_spans(replay, lengths)
     ep_start, offset = np.asarray(replay["ep_start"])[order], np.asarray(replay["offset"])[order]
     frames = np.asarray(replay["frames"])
     s = (frames.shape[-1] - frame_size) // 2
     if s < 0 or frames.shape[-1] - 2 * s != frame_size:
         raise RescoreError(f"the replay's frames are {frames.shape[-1]} pixels wide, not {frame_size} (+ padding)")
     cap = len(frames)
-    episodes: list[np.ndarray] = []
-    stop = size
-    for length in reversed(lengths):
-        start = stop - length
-        if start < 0 or steps_left[start] != length or steps_left[stop - 1] != 1:
-            break
+    episodes = []
+    for start, stop in spans:
         st, off = ep_start[start:stop], offset[start:stop] + 1  # next_obs_t ends at frame t + 1
         idx = np.stack([(st + np.maximum(off - j, 0)) % cap for j in range(frame_stack - 1, -1, -1)], axis=1)
         stacks = frames[idx][..., s:s + frame_size, s:s + frame_size]  # (T, k, c, size, size)
-        episodes.append(stacks.reshape(length, -1, frame_size, frame_size))
-        stop = start
-    return episodes[::-1]
+        episodes.append(stacks.reshape(stop - start, -1, frame_size, frame_size))
+    return episodes
 
 
 def _run_rewarder_variant(cfg: dict[str, Any]) -> Variant | None:
