@@ -10,6 +10,7 @@ import glob
 import json
 import os
 import struct
+import time
 
 import numpy as np
 import pytest
@@ -66,10 +67,25 @@ def records(run_dir):
     return runs, history
 
 
+def records_with(run_dir, wanted, timeout=30.0):
+    """``records(run_dir)`` once ``wanted(history)`` holds, re-read for up to ``timeout`` s.
+
+    W&B's service process writes the offline file; under a loaded machine (pytest -n 2 beside a
+    training run) its last block can land a moment after ``run.finish()`` returns.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        runs, history = records(run_dir)
+        if wanted(history) or time.monotonic() > deadline:
+            return runs, history
+        time.sleep(0.2)
+
+
 def test_a_run_logs_its_scalars_and_config_and_resumes_in_the_same_wandb_run(tmp_path):
     out = str(tmp_path / "r")
     rl(out=out, frames=2000, seed=0, wandb={"project": "otil-test", "group": "cartpole"}, **KW)
-    runs, history = records(out)
+    evals = lambda h: [row["global_step"] for row in h if "eval/return" in row]  # noqa: E731
+    runs, history = records_with(out, lambda h: 2000 in evals(h) and any("agent/critic_loss" in r for r in h))
     assert runs[0].project == "otil-test" and runs[0].run_group == "cartpole" and runs[0].display_name == "r"
     config = {i.key: json.loads(i.value_json) for i in runs[0].config.update}
     assert config["command"] == "rl" and config["args"]["wandb"] == {"project": "otil-test", "group": "cartpole"}
@@ -80,7 +96,7 @@ def test_a_run_logs_its_scalars_and_config_and_resumes_in_the_same_wandb_run(tmp
     assert any("train/true_return" in h for h in history) and any("agent/critic_loss" in h for h in history)
     first = json.load(open(os.path.join(out, "wandb.json")))["id"]
     resume_rl(out, frames=3000, progress=False)  # the resumed run logs on into the same W&B run
-    runs, history = records(out)
+    runs, history = records_with(out, lambda h: 3000 in evals(h))
     assert len(runs) == 2 and {r.run_id for r in runs} == {first}
     assert max(h["global_step"] for h in history if "eval/return" in h) == 3000
 
@@ -93,7 +109,7 @@ def test_evaluation_videos_go_to_the_active_wandb_run(tmp_path):
     log_video(video, 1000)  # no W&B run: nothing happens
     with wandb_run(str(tmp_path), {"project": "otil-test"}):
         log_video(video, 1000)
-    _, history = records(str(tmp_path))
+    _, history = records_with(str(tmp_path), lambda h: any("eval/video/_type" in row for row in h))
     (row,) = [h for h in history if "eval/video/_type" in h]
     assert row["eval/video/_type"] == "video-file" and row["eval/video_frame"] == 1000
     assert os.path.exists(os.path.join(glob.glob(str(tmp_path / "wandb" / "offline-run-*"))[0], "files",
