@@ -229,7 +229,8 @@ REWARD_FLAGS = {
                  "suits the euclidean cost, whose scale varies by task (10-18 on DMC states)"),
     "num-demos": ("num_demos", int, "use only the first N demos"),
     "embedding": ("embedding", str, "pixels: conv (the RL encoder's conv features) or trunk (encoder + the actor's "
-                  "trunk to 50-d, as ROT; OTIL's default from DMC pixels)"),
+                  "trunk to 50-d, as ROT; OTIL's default from DMC pixels) or contrast (encoder + the agent's "
+                  "temporal-contrast head, with --agent temporal_contrast_weight=1)"),
     "sync-steps": ("sync_steps", int, "target-encoder sync period in agent steps (OTIL from DMC pixels: 10000, as "
                    "ROT); 0: every --sync-every episodes"),
     "sync-every": ("update_every", int, "P: episodes between target-encoder syncs / agent-statistics refreshes"),

@@ -163,3 +163,82 @@ def test_the_pre_tanh_penalty_adds_w_times_the_mean_square_of_u_to_the_actor_los
     assert torch.allclose(b._actor_loss(h, std) - a._actor_loss(h, std), 0.5 * u.pow(2).mean())
     with pytest.raises(ValueError, match="actor_pre_tanh_penalty"):
         DrQv2Config(actor_pre_tanh_penalty=-1.0)
+
+
+def test_the_temporal_contrast_is_infonce_over_the_batch_against_a_transcription():
+    # ATC's loss written out per anchor: z = LN(W_c h), p = z + MLP(z), z'_j = LN'(W'_c h'_j) (momentum copy),
+    # loss = mean_i -log( exp(p_i W z'_i) / sum_j exp(p_i W z'_j) )
+    from otil.agents.drqv2 import TemporalContrast
+
+    torch.manual_seed(0)
+    head = TemporalContrast(20, latent=6, hidden=8)
+    with torch.no_grad():  # a target that differs from the online compressor, as after training
+        for p in head.target.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    h, hp = torch.randn(5, 20), torch.randn(5, 20)
+
+    def w(t):
+        return t.detach().double().numpy()
+
+    def ln(x, mod):
+        x = x @ w(mod[0].weight).T + w(mod[0].bias)
+        x = (x - x.mean(-1, keepdims=True)) / np.sqrt(x.var(-1, keepdims=True) + mod[1].eps)
+        return x * w(mod[1].weight) + w(mod[1].bias)
+
+    hd, hpd = h.double().numpy(), hp.double().numpy()
+    z = ln(hd, head.compressor)
+    m = head.predictor
+    p = z + np.maximum(z @ w(m[0].weight).T + w(m[0].bias), 0) @ w(m[2].weight).T + w(m[2].bias)
+    zt = ln(hpd, head.target)
+    W = w(head.W)
+    want = np.mean([-(p[i] @ W @ zt[i]) + np.log(sum(np.exp(p[i] @ W @ zt[j]) for j in range(5))) for i in range(5)])
+    loss, accuracy = head.loss(h, hp)
+    assert float(loss) == pytest.approx(want, rel=1e-5)
+    assert float(accuracy) == pytest.approx(np.mean([np.argmax([p[i] @ W @ zt[j] for j in range(5)]) == i for i in range(5)]))
+    # only the online head gets gradients; the target follows it by tau
+    loss.backward()
+    assert head.W.grad is not None and all(q.grad is None for q in head.target.parameters())
+    before = [q.clone() for q in head.target.parameters()]
+    head.update_target()
+    for b, q, o in zip(before, head.target.parameters(), head.compressor.parameters()):
+        assert torch.allclose(q, b + 0.01 * (o - b))
+
+
+def _brightening_replay(T=42, size=24):
+    # one episode whose frames say where in time they are, whatever the random shift: noise on a level 5 t
+    from otil.data import PixelReplayBuffer
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 20, (T + 3, 3, size, size), dtype=np.uint8)
+    frames += (5 * np.arange(T + 3, dtype=np.uint8))[:, None, None, None]
+    obs = np.stack([frames[t:t + 3].reshape(9, size, size) for t in range(T)])
+    nxt = np.stack([frames[t + 1:t + 4].reshape(9, size, size) for t in range(T)])
+    rb = PixelReplayBuffer(capacity=200, frame_shape=(3, size, size), action_shape=(1,), shift=2)
+    rb.add_episode(obs=obs, action=rng.uniform(-1, 1, (T, 1)).astype(np.float32), reward=np.zeros(T, np.float32),
+                   next_obs=nxt, terminated=False)
+    return rb
+
+
+def test_the_temporal_contrast_trains_the_encoder_to_tell_frames_apart_in_time():
+    rb = _brightening_replay()
+    cfg = dict(hidden_dim=32, batch_size=32, seed_frames=0, update_every=1, encoder_channels=8, precision="float32",
+               lr=1e-3)
+    agent = DrQv2(obs_shape=(9, 24, 24), action_dim=1, seed=0, config=DrQv2Config(temporal_contrast_weight=1.0, **cfg))
+    plain = DrQv2(obs_shape=(9, 24, 24), action_dim=1, seed=0, config=DrQv2Config(**cfg))
+    first = agent.update(rb, 10)
+    assert first["contrast_loss"] == pytest.approx(np.log(32), abs=1.0)  # chance: log(batch)
+    for step in range(11, 160):
+        out = agent.update(rb, step)
+        plain.update(rb, step)
+    assert out["contrast_loss"] < 0.5 * first["contrast_loss"] and out["contrast_accuracy"] > 0.3  # chance 1/32
+    assert "contrast_loss" not in plain.update(rb, 200)
+    # the encoder learned from it: the same seed without the contrast ends elsewhere
+    assert not all(torch.allclose(p, q) for p, q in zip(agent.encoder.parameters(), plain.encoder.parameters()))
+    # checkpoints carry the head; a config without it refuses states
+    again = DrQv2(obs_shape=(9, 24, 24), action_dim=1, seed=1, config=DrQv2Config(temporal_contrast_weight=1.0, **cfg))
+    again.load_state_dict(agent.state_dict())
+    assert torch.equal(again.contrast.W, agent.contrast.W)
+    with pytest.raises(ValueError, match="temporal_contrast_weight trains the conv encoder"):
+        DrQv2(obs_shape=(4,), action_dim=1, config=DrQv2Config(temporal_contrast_weight=1.0))
+    with pytest.raises(ValueError, match="temporal_contrast_weight"):
+        DrQv2Config(temporal_contrast_weight=-1.0)

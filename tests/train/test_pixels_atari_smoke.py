@@ -93,6 +93,17 @@ def test_otil_from_dmc_pixels_embeds_with_the_actor_trunk_and_syncs_by_agent_ste
     for _ in range(4):
         episodic(episode)
     assert episodic.rewarder.preprocessor.version == 1 + 2  # every P = 2 episodes
+    # embedding=contrast: the encoder then the agent's temporal-contrast compressor (ATC's 128-d latent)
+    with pytest.raises(ValueError, match="temporal_contrast_weight"):
+        make_method_rewarder("otil", demos, agent=agent, setting="pixels", device="cpu", seed=0,
+                             overrides={"embedding": "contrast"})
+    atc = DrQv2(obs_shape=(9, 84, 84), action_dim=1, seed=0,
+                config=DrQv2Config(hidden_dim=8, temporal_contrast_weight=1.0))
+    r = make_method_rewarder("otil", demos, agent=atc, setting="pixels", device="cpu", seed=0,
+                             overrides={"embedding": "contrast"})
+    with torch.no_grad():
+        want = atc.contrast.compressor(atc.encoder(torch.as_tensor(episode)))
+    assert torch.allclose(r.preprocessor.transform(episode), want, atol=1e-5)  # a copy, as of the sync
 
 
 @pytest.mark.slow

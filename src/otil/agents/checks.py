@@ -15,7 +15,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "encoder_channels": (1, 1 << 12), "discount": (0.0, 1.0), "tau": (1e-6, 1.0), "init_temperature": (1e-8, 1e3),
     "update_every": (1, 1 << 20), "nstep": (1, 1000),
     "seed_frames": (0, 1 << 40), "actor_delay_frames": (0, 1 << 40), "std_schedule_steps": (1, 1 << 40), "stddev_clip": (1e-6, 10.0),
-    "actor_pre_tanh_penalty": (0.0, 1e3),
+    "actor_pre_tanh_penalty": (0.0, 1e3), "temporal_contrast_weight": (0.0, 1e3),
     "eps_start": (0.0, 1.0), "eps_end": (0.0, 1.0), "eps_frames": (1, 1 << 40), "eval_eps": (0.0, 1.0),
 }
 

@@ -80,6 +80,14 @@ class DrQv2Config:
     tanh'(u) < 1e-8 and the actor never moves again (measured on cartpole_swingup from pixels at lr 1e-3:
     a constant action, eval return 75 for the rest of the run). 0: DrQ-v2 as published."""
 
+    temporal_contrast_weight: float = 0.0
+    """weight of an auxiliary temporal-contrast loss on the conv encoder (ATC: Stooke, Lee, Abbeel and Laskin
+    2021, "Decoupling Representation Learning from Reinforcement Learning"): the encoding of a frame stack and
+    that of the stack n steps later in the same transition are the positive pair of an InfoNCE loss whose
+    negatives are the batch's other transitions (`DrQv2._temporal_contrast`). With it the encoder means
+    "where in time" before the critic has learned anything, which the encoder-based rewards
+    (``target_encoder``, ``encoder``) read. 0: DrQ-v2 as published (the encoder learns from the critic alone)."""
+
     precision: str = "auto"
     """the arithmetic of the conv encoder and the trunks' first Linear: ``bfloat16`` (autocast; weights,
     gradients and Adam stay float32) or ``float32``; ``auto``: bfloat16 where it is native
@@ -160,6 +168,38 @@ class Critic(nn.Module):
         return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
 
 
+class TemporalContrast(nn.Module):
+    """ATC's contrast head: a compressor z = LayerNorm(W_c h), a residual predictor p = z + MLP(z), and a
+    bilinear similarity logits_ij = p_i^T W z'_j against the positives' compressed encodings z' from an
+    exponential-moving-average copy of the compressor (ATC's momentum target, rate ``tau``)."""
+
+    def __init__(self, repr_dim: int, latent: int = 128, hidden: int = 512, tau: float = 0.01) -> None:
+        super().__init__()
+        self.compressor = nn.Sequential(nn.Linear(repr_dim, latent), nn.LayerNorm(latent))
+        self.predictor = nn.Sequential(nn.Linear(latent, hidden), nn.ReLU(), nn.Linear(hidden, latent))
+        self.W = nn.Parameter(torch.empty(latent, latent))
+        nn.init.orthogonal_(self.W)
+        self.target = copy.deepcopy(self.compressor).requires_grad_(False)
+        self.tau = tau
+
+    def loss(self, h: Tensor, h_pos: Tensor) -> tuple[Tensor, Tensor]:
+        """InfoNCE -mean_i log softmax_j(logits_ij)_i, logits_ij = p(h_i)^T W z'(h_pos_j); and the accuracy of
+        picking each anchor's own positive among the batch (a diagnostic; chance is 1 / batch)."""
+        z = self.compressor(h.float())
+        p = z + self.predictor(z)
+        with torch.no_grad():
+            zt = self.target(h_pos.float())
+        logits = p @ self.W @ zt.T
+        logits = logits - logits.amax(1, keepdim=True).detach()  # as ATC: stable, same softmax
+        labels = torch.arange(len(h), device=h.device)
+        return F.cross_entropy(logits, labels), (logits.argmax(1) == labels).float().mean().detach()
+
+    @torch.no_grad()
+    def update_target(self) -> None:
+        for p, tp in zip(self.compressor.parameters(), self.target.parameters()):
+            tp.lerp_(p, self.tau)
+
+
 class DrQv2:
     """DrQ-v2 agent: ``act(obs, step, eval_mode)``, ``update(replay, step)``, ``encoder``."""
 
@@ -185,8 +225,13 @@ class DrQv2:
         self.actor = Actor(r, action_dim, f, h, bf16).to(self.device)
         self.critic = Critic(r, action_dim, f, h, bf16).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        if config.temporal_contrast_weight and not self.pixels:
+            raise ValueError("DrQv2Config.temporal_contrast_weight trains the conv encoder of pixels; states have none")
+        self.contrast = TemporalContrast(r).to(self.device) if config.temporal_contrast_weight else None
         # the identity encoder of states has nothing to train
-        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr) if self.pixels else None
+        enc_params = list(self.encoder.parameters()) + (
+            [p for p in self.contrast.parameters() if p.requires_grad] if self.contrast is not None else [])
+        self.encoder_opt = torch.optim.Adam(enc_params, lr=config.lr) if self.pixels else None
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
 
@@ -212,10 +257,11 @@ class DrQv2:
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
-                     std: Tensor, shifted: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+                     std: Tensor, shifted: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """mse(Q_1, y) + mse(Q_2, y), y = r + discount min_i Q'_i(h', clip(mu(h') + clip(eps, c)) ), eps ~ N(0, std^2),
-        h = encoder(aug(obs)); and the detached encoding h (the actor's input) and mean Q_1. ``shifted``: the
-        replay has augmented obs and next_obs already."""
+        h = encoder(aug(obs)), plus w times the temporal contrast of (h, h') when ``temporal_contrast_weight``
+        w > 0; and the detached encoding h (the actor's input), mean Q_1, and the contrast's (loss, accuracy)
+        (zeros without it). ``shifted``: the replay has augmented obs and next_obs already."""
         c = self.config
         aug = (lambda x: x) if shifted else self._augment
         h = self.encoder(aug(obs))
@@ -226,7 +272,16 @@ class DrQv2:
             tq1, tq2 = self.critic_target(next_h, (mu + noise).clamp(-1.0, 1.0))
             target = reward + discount * torch.min(tq1, tq2)
         q1, q2 = self.critic(h, action)
-        return F.mse_loss(q1, target) + F.mse_loss(q2, target), h.detach(), q1.mean().detach()
+        loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        aux = torch.zeros(2, device=h.device)
+        if self.contrast is not None:
+            # the positive is next_obs (n steps later), encoded for the target above: ATC encodes it with a
+            # momentum copy of the encoder, which would cost one more conv pass per update; here the online
+            # encoder's stop-gradient encoding goes through the compressor's momentum copy
+            contrast, accuracy = self.contrast.loss(h, next_h)
+            loss = loss + c.temporal_contrast_weight * contrast
+            aux = torch.stack([contrast.detach(), accuracy])
+        return loss, h.detach(), q1.mean().detach(), aux
 
     def _actor_loss(self, h: Tensor, std: Tensor) -> Tensor:
         """-mean min_i Q_i(h, clip(mu(h) + clip(eps, c))) + w mean(u(h)^2), eps ~ N(0, std^2), mu = tanh(u), on the
@@ -246,7 +301,7 @@ class DrQv2:
         b = replay.sample(c.batch_size, self.rng, self.device)
         std = self.std(step)
         std_t = torch.tensor(std, device=self.device)  # a tensor, so that a compiled loss does not recompile per value
-        critic_loss, h, q = self._critic_loss(b.obs, b.action.float(), b.next_obs, b.reward, b.discount, std_t,
+        critic_loss, h, q, aux = self._critic_loss(b.obs, b.action.float(), b.next_obs, b.reward, b.discount, std_t,
                                               b.shifted)
         for opt in (self.encoder_opt, self.critic_opt):
             if opt is not None:
@@ -257,6 +312,9 @@ class DrQv2:
             self.encoder_opt.step()
 
         out = {"critic_loss": float(critic_loss.detach()), "q": float(q), "std": std}
+        if self.contrast is not None:
+            self.contrast.update_target()
+            out.update(contrast_loss=float(aux[0]), contrast_accuracy=float(aux[1]))
         if step >= self.actor_steps:  # before: the critic's update alone (actor_delay_frames)
             actor_loss = self._actor_loss(h, std_t)
             self.actor_opt.zero_grad(set_to_none=True)
@@ -277,7 +335,7 @@ class DrQv2:
 
     def _parts(self) -> tuple[str, ...]:
         return ("encoder", "actor", "critic", "critic_target", "actor_opt", "critic_opt") + (
-            ("encoder_opt",) if self.encoder_opt is not None else ())
+            ("encoder_opt",) if self.encoder_opt is not None else ()) + (("contrast",) if self.contrast is not None else ())
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for k in self._parts():

@@ -20,7 +20,7 @@ GROMOV_SOLVERS = ("gw", "gdtw")
 #: alignments that are not unit-mass couplings (their pseudo-rewards are divided by T for the same scale)
 PATH_SOLVERS = ("soft_dtw", "dtw", "gdtw")
 #: what pixels are embedded with by the encoder-based preprocessors (see RewarderConfig.embedding)
-EMBEDDINGS = ("conv", "trunk")
+EMBEDDINGS = ("conv", "trunk", "contrast")
 #: the conv network ``tcn_encoder`` trains (see RewarderConfig.tcn_arch)
 TCN_ARCHS = ("drqv2", "nature")
 #: what Sinkhorn's eps is relative to: absolute (as POT's reg), or relative (times the largest cost of the batch)
@@ -68,7 +68,8 @@ class RewarderConfig:
     embedding: str = "conv"
     """what the encoder-based preprocessors embed pixels with: conv (the RL encoder's conv features, 39,200-d
     at 84 x 84) or trunk (encoder then the actor's trunk, Linear-LayerNorm-Tanh to Table 2's feature dim 50, as
-    ROT embeds); agents without an actor trunk (DQN) use conv"""
+    ROT embeds); agents without an actor trunk (DQN) use conv; or contrast (encoder then the compressor of the
+    agent's temporal-contrast head, ATC's 128-d latent: a DrQ-v2 trained with ``temporal_contrast_weight`` > 0)"""
     sync_steps: int = 0
     """target-encoder sync period in agent steps (checked at episode ends; ROT: 10,000); 0: every
     update_every (P) episodes, Eq. (10)"""

@@ -121,7 +121,16 @@ class LoopRewarder:
 def embedder(agent: Any, embedding: str) -> Any:
     """The module an encoder-based rewarder embeds with: the agent's encoder (``conv``), or the encoder
     followed by its actor's trunk (``trunk``: DrQ-v2's Linear-LayerNorm-Tanh to the feature dim, as ROT
-    embeds). An agent without an actor trunk (DQN) embeds with its encoder."""
+    embeds), or the encoder followed by the compressor of its temporal-contrast head (``contrast``: ATC's
+    latent, `otil.agents.drqv2.TemporalContrast`). An agent without an actor trunk (DQN) embeds with its
+    encoder under ``trunk``."""
+    if embedding == "contrast":
+        head = getattr(agent, "contrast", None)
+        if head is None:
+            raise ValueError("embedding='contrast' embeds with the agent's temporal-contrast head, which this agent "
+                             "has not got: train DrQ-v2 from pixels with --agent temporal_contrast_weight=1 (or use "
+                             "--embedding conv / trunk)")
+        return torch.nn.Sequential(agent.encoder, head.compressor)
     trunk = getattr(getattr(agent, "actor", None), "trunk", None)
     if embedding == "trunk" and trunk is not None and getattr(agent, "pixels", True):
         return torch.nn.Sequential(agent.encoder, trunk)
