@@ -40,10 +40,10 @@ def _flat(agent: SAC) -> torch.Tensor:
     return torch.cat([*parts, sd["log_alpha"].reshape(1)])
 
 
-@pytest.mark.parametrize("delay", [0, 2])  # 2: steps 0 and 1 update the critic alone (actor_delay_frames)
-def test_a_batched_update_is_each_seeds_own_update(monkeypatch, delay):
+@pytest.mark.parametrize("delay,target", [(0, -1.0), (2, -1.0), (0, -3.0)])  # delay 2: critic alone at steps 0-1
+def test_a_batched_update_is_each_seeds_own_update(monkeypatch, delay, target):
     monkeypatch.setattr(torch, "randn_like", torch.zeros_like)  # no policy noise: both paths deterministic
-    cfg = SACConfig(**{**asdict(CFG), "actor_delay_frames": delay})
+    cfg = SACConfig(**{**asdict(CFG), "actor_delay_frames": delay, "target_entropy_per_dim": target})
     separate = [SAC(obs_dim=3, action_dim=2, config=cfg, action_repeat=1, seed=s) for s in SEEDS]
     batched = BatchedSAC(obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg, action_repeat=1)
     for k, a in enumerate(separate):  # built as separate runs build them: the same initial weights
@@ -157,3 +157,20 @@ def test_a_batched_ddpg_update_is_each_seeds_own_update_and_round_trips_its_chec
     resumed = BatchedDDPG(obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg, action_repeat=1)
     resumed.load_agents(fresh)
     assert batched.update(replays, 3) == resumed.update(replays, 3)  # Adam moments and generators came along
+
+
+def test_the_temperature_rises_below_its_target_entropy_and_falls_above_it():
+    # a tanh-squashed Gaussian in [-1, 1]^2 has entropy at most 2 log 2: a target of +10 per dim is out of
+    # reach (alpha must rise), one of -10 per dim is far below the policy's (alpha must fall)
+    for target, sign in ((10.0, 1.0), (-10.0, -1.0)):
+        cfg = SACConfig(**{**asdict(CFG), "target_entropy_per_dim": target})
+        agent, batched = SAC(obs_dim=3, action_dim=2, config=cfg, seed=0), BatchedSAC(
+            obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg)
+        assert agent.target_entropy == batched.target_entropy == 2 * target
+        before = float(agent.log_alpha)
+        agent.update(_replays(0)[0], 0)
+        batched.update(_replays(0), 0)
+        assert sign * (float(agent.log_alpha) - before) > 0
+        assert all(sign * (float(la) - before) > 0 for la in batched.log_alpha)
+    with pytest.raises(ValueError, match="target_entropy_per_dim"):
+        SACConfig(target_entropy_per_dim=float("nan"))

@@ -62,7 +62,7 @@ class BatchedSAC(StackedAgents):
         for m in (self.q1_target, self.q2_target):
             m.requires_grad_(False)
         self.log_alpha = torch.zeros(k, device=self.device, requires_grad=True)
-        self.target_entropy = -float(action_dim)
+        self.target_entropy = config.target_entropy_per_dim * float(action_dim)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr, fused=True)
         self.critic_opt = torch.optim.Adam([*self.q1.parameters(), *self.q2.parameters()], lr=config.lr, fused=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.lr, fused=True)

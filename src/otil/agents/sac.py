@@ -49,6 +49,11 @@ class SACConfig:
     """critic target soft-update rate"""
     init_temperature: float = 0.1
     """initial alpha"""
+    target_entropy_per_dim: float = -1.0
+    """the temperature is tuned to a policy entropy of this times |A| (SAC's heuristic: -1, a target entropy
+    of -|A|); lower asks for a more deterministic policy sooner, so alpha and the entropy bonus alpha H fall
+    faster, which matters when the reward per step is small against alpha H (imitation early on,
+    ``benchmarks/early_phase.py``)"""
     update_every: int = 2
     """one gradient update every this many agent steps"""
     seed_frames: int = 12000
@@ -122,7 +127,7 @@ class SAC:
         self.critic = Critic(obs_dim, action_dim, h).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_temperature), device=self.device, requires_grad=True)
-        self.target_entropy = -float(action_dim)
+        self.target_entropy = config.target_entropy_per_dim * float(action_dim)
         # fused Adam: one kernel per step instead of several per parameter (measurable at these small sizes)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr, fused=True)
