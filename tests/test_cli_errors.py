@@ -114,3 +114,44 @@ def test_bad_seed_groups_are_one_line(tmp_path, capsys, command, flags, message)
 def test_a_group_resumes_only_with_the_flags_a_resume_takes(tmp_path, capsys):
     assert main(["rl", "--resume", str(tmp_path), "--seeds", "0-2"]) == 2
     assert "--seeds cannot change a run being resumed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--env", ENV], "--out required"),
+    (["train", "--out", "X"], "--env required"),
+    (["rl", "--env", ENV], "--out required"),
+    (["rl"], "--env, --out required"),
+    (["sweep"], "--out SWEEP_DIR is required"),
+])
+def test_a_missing_flag_is_a_usage_error_exit_2_as_argparse_gives(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_:
+        main([a if a != "X" else str(tmp_path / "x") for a in argv])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: otil" in err and f"error: {message}" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--env", "dmc:cartpol_swingup"], "unknown DMC task 'cartpol_swingup' (did you mean 'cartpole_swingup'"),
+    (["--env", ENV, "--method", "otl"], "unknown method 'otl' (did you mean 'otil'"),
+    (["--env", "gym:Pendulm-v1"], "(did you mean 'Pendulum-v1'"),
+    (["--env", "atari:Pongg"], "(did you mean 'Pong'"),
+])
+def test_a_typo_in_an_env_id_or_method_names_the_closest_valid_name(tmp_path, capsys, argv, message):
+    rc = main(["train", *argv, "--demos", SHIPPED_DEMOS, "--out", str(tmp_path / "r"), "--frames", "1000"])
+    assert rc == 2 and message in capsys.readouterr().err
+
+
+def test_train_without_demos_takes_the_shipped_set_of_its_task_or_says_how_to_make_one(tmp_path, capsys):
+    out = tmp_path / "r"
+    rc = main(["train", "--env", ENV, "--out", str(out), "--frames", "500", "--seed-frames", "250", "--eval-every",
+               "500", "--eval-episodes", "1", "--hidden-dim", "16", "--no-progress"])
+    assert rc == 0 and "cartpole_swingup" in capsys.readouterr().err
+    import json
+
+    from otil.data.demos import file_sha256
+
+    assert json.loads((out / "config.json").read_text())["demos"]["sha256"] == file_sha256(SHIPPED_DEMOS)
+    rc = main(["train", "--env", "dmc:hopper_stand", "--out", str(tmp_path / "h"), "--frames", "500"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no demonstrations for dmc:hopper_stand" in err and "otil expert --env dmc:hopper_stand" in err

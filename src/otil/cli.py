@@ -106,7 +106,8 @@ def _add_demos(sub: Any) -> None:
 def _add_train(sub: Any) -> None:
     """The ``otil train`` subcommand."""
     tr = sub.add_parser(
-        "train", help="imitation from observations: otil, pwil, sil, gwil, gdtw or dac (Algorithm 1)",
+        "train", help="imitation from observations: otil, pwil, sil, gwil, gdtw (the paper), temporal_ot, orca, "
+        "min_distance, segment_matching, or dac (Algorithm 1)",
         formatter_class=_Help,
         description="Train an agent to imitate demonstrations from their observations only (Algorithm 1). The "
         "backbone follows the observations: SAC (DMC states), DrQ-v2 (DMC pixels), DQN (Atari). Defaults per "
@@ -320,9 +321,13 @@ def _add_sweep(sub: Any) -> None:
                     "batched group of seeds (as otil train --seeds; each stays its own cell and run directory); "
                     "a group takes one worker and --threads-per-run threads")
     _wandb_flags(sw)
-    sw.add_argument("--dry-run", action="store_true", help="list the cells and stop")
+    sw.add_argument("--dry-run", action="store_true",
+                    help="show the plan and stop: every cell with its budget and an estimated time on this machine "
+                         "(a few seconds of timing per distinct backbone setting), and the cells whose task lacks "
+                         "demos, with the command that makes them")
+    sw.add_argument("--no-estimate", action="store_true", help="with --dry-run: skip the timing")
     sw.add_argument("--no-progress", action="store_true", help="one line per finished cell instead of a bar")
-    sw.set_defaults(func=_sweep)
+    sw.set_defaults(func=_sweep, subparser=sw)
 
 
 def _add_figure(sub: Any) -> None:

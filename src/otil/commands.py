@@ -8,11 +8,26 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from typing import Any
 
 import numpy as np
 
 from otil import __version__
+
+
+class UsageError(ValueError):
+    """A flag missing or malformed on the command line: ``main`` prints it after ``otil CMD: error:`` and
+    exits 2, as argparse does for its own checks."""
+
+
+def _run_progress(args: argparse.Namespace) -> bool | str:
+    """A training command's display: the bar (lines off a terminal), or with --no-progress one line per
+    evaluation (`otil.train.loop.EvalLines`)."""
+    from otil.train.loop import LINES
+
+    return LINES if args.no_progress else True
+
 
 DEFAULT_FRAMES = 100_000  # otil rl / otil train budget when --frames is not given
 
@@ -72,13 +87,14 @@ def _rl(args: argparse.Namespace) -> int:
 
     if args.resume:
         _check_resume_flags(args)
-        summary = resume_rl(args.resume, frames=args.frames, progress=not args.no_progress, device=args.device)
+        summary = resume_rl(args.resume, frames=args.frames, progress=_run_progress(args), device=args.device)
         args.out, args.env = args.resume, "resumed run"
     elif not (args.env and args.out):
-        raise SystemExit("otil rl: --env and --out are required (or --resume RUN_DIR)")
+        missing = [f"--{k}" for k in ("env", "out") if not getattr(args, k)]
+        args.subparser.error(f"{', '.join(missing)} required (or --resume RUN_DIR)")
     else:
         summary = rl(env_id=args.env, out=args.out, frames=DEFAULT_FRAMES if args.frames is None else args.frames,
-                     seed=args.seed, progress=not args.no_progress, overwrite=args.overwrite, **_seeds_kwargs(args),
+                     seed=args.seed, progress=_run_progress(args), overwrite=args.overwrite, **_seeds_kwargs(args),
                      **_wandb_kwargs(args), **_rl_kwargs(args, "rl"))
     if summary.get("interrupted"):
         print(f"stopped at {summary['frames']} frames; checkpoint saved. Continue with: otil rl --resume {args.out}")
@@ -162,7 +178,7 @@ def _expert(args: argparse.Namespace) -> int:
     from otil.train.expert import expert
 
     if args.demos < 0:
-        raise SystemExit("otil expert: --demos must be 0 (none) or a number of demos")
+        raise UsageError("--demos must be 0 (none) or a number of demos")
     kw = _rl_kwargs(args, "expert")
     if args.device is None:  # new seeds: rl's default (cpu); resumed seeds: the device each was started on
         kw.pop("device")
@@ -197,7 +213,7 @@ def _agent_pairs(pairs: list[str] | None, command: str) -> dict[str, object]:
     for kv in pairs or []:
         key, sep, val = kv.partition("=")
         if not sep:
-            raise SystemExit(f"otil {command}: --agent takes KEY=VALUE, got {kv!r}")
+            raise UsageError(f"--agent takes KEY=VALUE, got {kv!r}")
         agent[key.replace("-", "_")] = parse_value(val)
     return agent
 
@@ -260,12 +276,17 @@ def _train(args: argparse.Namespace) -> int:
 
     if args.resume:
         _check_resume_flags(args)
-        summary = resume_imitate(args.resume, frames=args.frames, progress=not args.no_progress, device=args.device)
+        summary = resume_imitate(args.resume, frames=args.frames, progress=_run_progress(args), device=args.device)
         args.out = args.resume
     else:
-        missing = [f"--{k}" for k in ("env", "demos", "out") if not getattr(args, k)]
+        missing = [f"--{k}" for k in ("env", "out") if not getattr(args, k)]
         if missing:
-            raise SystemExit(f"otil train: {', '.join(missing)} required (or --resume RUN_DIR)")
+            args.subparser.error(f"{', '.join(missing)} required (or --resume RUN_DIR)")
+        if not args.demos:  # the shipped set for the task, as otil sweep does (a clear error where none ships)
+            from otil.experiments.grid import resolve_demos
+
+            args.demos = resolve_demos(args.env, None, pixels=args.obs == "pixels")
+            print(f"otil train: demos {args.demos}", file=sys.stderr)
         agent = {k: v for k, v in (("hidden_dim", args.hidden_dim), ("lr", args.lr), ("batch_size", args.batch_size),
                                    ("seed_frames", args.seed_frames)) if v is not None}
         agent.update(_agent_pairs(args.agent, "train"))
@@ -278,7 +299,7 @@ def _train(args: argparse.Namespace) -> int:
         summary = imitate(env_id=args.env, demos=args.demos, out=args.out, method=args.method, obs=args.obs,
                           frames=DEFAULT_FRAMES if args.frames is None else args.frames, seed=args.seed, eval_every=args.eval_every,
                           eval_episodes=args.eval_episodes,
-                          device=args.device or "cpu", progress=not args.no_progress,
+                          device=args.device or "cpu", progress=_run_progress(args),
                           checkpoint_every=args.checkpoint_every,
                           video=args.video, action_repeat=args.action_repeat,
                           env_kwargs={k: v for k, v in _env_kwargs(args).items() if k != "action_repeat"},
@@ -329,7 +350,7 @@ def _print_result(summary: dict, out: str) -> None:
 def _quickstart(args: argparse.Namespace) -> int:
     from otil.train.quickstart import quickstart
 
-    res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=not args.no_progress,
+    res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=_run_progress(args),
                      overwrite=args.overwrite)
     if res.get("interrupted"):
         print(f"stopped; continue with: otil train --resume {args.out}")
@@ -369,7 +390,7 @@ def _report(args: argparse.Namespace) -> int:
     from otil.experiments.sweep import MANIFEST
 
     if args.sweep and args.runs:
-        raise SystemExit("otil report: give SWEEP_DIR or --runs, not both")
+        raise UsageError("give SWEEP_DIR or --runs, not both")
     if args.sweep:
         if not os.path.exists(os.path.join(args.sweep, MANIFEST)):
             raise FileNotFoundError(f"{args.sweep} is not a sweep directory (no {MANIFEST}); for run directories "
@@ -379,12 +400,39 @@ def _report(args: argparse.Namespace) -> int:
         print(f"wrote {len(res['files'])} files under {res['out']}")
         return 0
     if not args.runs:
-        raise SystemExit("otil report: give SWEEP_DIR or --runs RUN_DIR ...")
+        raise UsageError("give SWEEP_DIR or --runs RUN_DIR ...")
     res = report(args.runs, args.out or "report", partial=args.partial, strict=args.strict)
     print(res["table"])
     dup = f", {len(res['duplicates'])} duplicates left out" if res["duplicates"] else ""
     print(f"\n{res['runs']} runs ({len(res['left_out'])} unfinished left out{dup}); wrote " + ", ".join(res["files"]))
     return 0
+
+
+def _print_plan(res: dict[str, Any], out: str, *, estimate: bool, progress: bool) -> None:
+    """``otil sweep --dry-run``: one line per cell (id, task, method, seed, frames, estimated time, demos)."""
+    from otil.experiments.estimate import estimate_cells, format_duration, speed_key
+
+    rows = res["cells"]
+    rates = estimate_cells([r["params"] for r in rows], progress=progress) if estimate and rows else {}
+    print(f"{'cell':18s} {'task':28s} {'method':16s} {'seed':>4s} {'frames':>9s} {'est. time':>11s}  demos")
+    total = 0.0
+    for r in rows:
+        p = r["params"]
+        sec = rates.get(speed_key(p), 0.0) * int(p["frames"])
+        total += sec
+        when = format_duration(sec) if rates else "-"
+        demos = "MISSING" if r["missing"] else os.path.basename(p["demos"])
+        print(f"{r['id'] or '(no demos)':18s} {p['env_id']:28s} {p['method']:16s} {p['seed']:>4} {p['frames']:>9d} "
+              f"{when:>11s}  {demos}")
+    ready = len(res["planned"])
+    print(f"{ready} cells ready to run under {out}" + (f", {len(rows) - ready} more once their demos exist"
+                                                       if len(rows) > ready else "") + " (nothing run: --dry-run)")
+    if rates:
+        print(f"estimated time, one cell at a time on this machine: {format_duration(total)} (training steps only; "
+              "see otil.experiments.estimate)")
+    missing = {r["params"]["env_id"]: r["missing"] for r in rows if r["missing"]}
+    for env_id, message in missing.items():
+        print(f"{env_id}: {message}")
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -399,7 +447,7 @@ def _sweep(args: argparse.Namespace) -> int:
         res = sw.resume(args.resume, **engine)
     else:
         if not args.out:
-            raise SystemExit("otil sweep: --out SWEEP_DIR is required (or --resume SWEEP_DIR)")
+            args.subparser.error("--out SWEEP_DIR is required (or --resume SWEEP_DIR)")
         demos: str | dict[str, str] | None = None
         if args.demos:  # FILE, DIR, or ENV=FILE pairs
             pairs = [d.split("=", 1) for d in args.demos if "=" in d]
@@ -413,9 +461,7 @@ def _sweep(args: argparse.Namespace) -> int:
         res = sw.sweep(args.out, grid=args.grid or [], suites=args.suite, tasks=tasks or None, frames=args.frames,
                        seeds=seeds, demos=demos, defaults=defaults, dry_run=args.dry_run, **engine)
         if args.dry_run:
-            for cid in res["planned"]:
-                print(cid)
-            print(f"{len(res['planned'])} cells planned under {args.out} (nothing run: --dry-run)")
+            _print_plan(res, args.out, estimate=not args.no_estimate, progress=not args.no_progress)
             return 0
     c = res["counts"]
     out = res["out"]
@@ -435,7 +481,7 @@ def _figure(args: argparse.Namespace) -> int:
 
     if args.number == "2":
         if not args.run:
-            raise SystemExit("otil figure 2: --run RUN_DIR is required (a run of otil train from states)")
+            raise UsageError("--run RUN_DIR is required (a run of otil train from states)")
         res = figures.figure2(args.run, args.out or "figure2.png")
         print(f"sigma_min in [{res['std_min'][0]:.3g}, {res['std_min'][1]:.3g}], sigma_max in "
               f"[{res['std_max'][0]:.3g}, {res['std_max'][1]:.3g}] over {res['points']} episodes; wrote {res['plot']}")
@@ -458,11 +504,11 @@ def _import(args: argparse.Namespace) -> int:
 
     if args.format == "minari":
         if not args.dataset:
-            raise SystemExit("otil import minari: --dataset ID is required")
+            raise UsageError("--dataset ID is required")
         res = importers.import_minari(args.dataset, out=args.out, env_id=args.env)
     else:
         if not (args.file and args.env):
-            raise SystemExit(f"otil import {args.format}: --file and --env are required")
+            raise UsageError("--file and --env are required")
         fn = importers.import_rot if args.format == "rot" else importers.import_imitation
         res = fn(args.file, env_id=args.env, out=args.out)
     print(f"wrote {res['num_demos']} demos to {res['path']}" + (f"; dropped {res['dropped']}" if "dropped" in res else ""))
@@ -474,7 +520,7 @@ def _export(args: argparse.Namespace) -> int:
         from otil.train.policy import export_policy
 
         if not (args.run and args.out):
-            raise SystemExit("otil export policy: --run RUN and --out DIR are required")
+            raise UsageError("--run RUN and --out DIR are required")
         res = export_policy(args.run, args.out, overwrite=args.overwrite)
         print(f"wrote the policy of {res['run']} to {res['out']}: agent.pt {res['bytes_before'] / 1e6:.2f} MB -> "
               f"{res['bytes_after'] / 1e6:.2f} MB (acts the same; cannot train further)")
@@ -482,7 +528,7 @@ def _export(args: argparse.Namespace) -> int:
     from otil.data.importers import export_minari
 
     if not (args.demos and args.dataset):
-        raise SystemExit("otil export minari: --demos FILE and --dataset ID are required")
+        raise UsageError("--demos FILE and --dataset ID are required")
     res = export_minari(args.demos, dataset_id=args.dataset)
     print(f"wrote Minari dataset {res['dataset_id']}: {res['num_demos']} episodes ({', '.join(res['kinds'])}; "
           "pixels lossless)")

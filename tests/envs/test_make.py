@@ -147,3 +147,25 @@ def test_a_frame_size_is_refused_outside_dmc_with_an_env_error():
     for env_id in ("atari:Pong", "gym:Pendulum-v1"):
         with pytest.raises(EnvError, match="is not a DMC task"):
             make(env_id, size=64)
+
+
+def test_a_custom_gym_env_is_made_from_its_module_as_gymnasium_does(tmp_path, monkeypatch):
+    (tmp_path / "otil_test_envs.py").write_text(
+        "import gymnasium as gym\nimport numpy as np\n\n"
+        "class Walk(gym.Env):\n"
+        "    observation_space = gym.spaces.Box(-1, 1, (2, 2), np.float32)\n"
+        "    action_space = gym.spaces.Box(-1, 1, (1,), np.float32)\n"
+        "    def reset(self, seed=None, options=None):\n"
+        "        super().reset(seed=seed)\n"
+        "        return np.zeros((2, 2), np.float32), {}\n"
+        "    def step(self, a):\n"
+        "        return np.ones((2, 2), np.float32), 1.0, False, True, {}\n\n"
+        "gym.register('OtilTestWalk-v0', entry_point=Walk)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = make("gym:otil_test_envs:OtilTestWalk-v0", seed=0)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4,) and env.env_id == "gym:otil_test_envs:OtilTestWalk-v0"  # the module kept, for resume
+    with pytest.raises(EnvError, match="cannot import 'no_such_module_xyz'"):
+        make("gym:no_such_module_xyz:Env-v0")
+    with pytest.raises(EnvError, match="gym:MODULE:ENV-ID"):
+        make("gym::Env-v0")

@@ -308,3 +308,35 @@ def test_a_sweeps_report_prints_the_command_that_plans_the_same_cells(cost_sweep
     assert main([*shlex.split(line)[1:], "--dry-run"]) == 0  # the printed command, run: the same cells
     planned = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("dmc_")]
     assert sorted(planned) == sorted(sw.load_manifest(out)["cells"])
+
+
+def test_a_dry_run_shows_the_whole_plan_with_times_and_the_cells_that_lack_demos(tmp_path, capsys):
+    out = tmp_path / "plan"
+    rc = main(["sweep", "--grid", "env=dmc:cartpole_swingup,dmc:hopper_stand", "method=otil,pwil", "seed=0",
+               "--frames", "20000", "--agent", "hidden_dim=16", "--dry-run", "--out", str(out), "--no-progress"])
+    text = capsys.readouterr().out
+    assert rc == 0 and not out.exists()  # nothing written
+    lines = [line for line in text.splitlines() if "dmc:" in line and "20000" in line]
+    assert len(lines) == 4 and sum("MISSING" in line for line in lines) == 2  # hopper's cells, shown all the same
+    cart = [line for line in lines if "cartpole" in line]
+    assert all("cartpole_swingup.npz" in line and ("s " in line or "min" in line) for line in cart), text
+    assert "2 cells ready to run" in text and "2 more once their demos exist" in text
+    assert "estimated time, one cell at a time on this machine" in text
+    assert "otil expert --env dmc:hopper_stand" in text  # how to make what is missing
+    rc = main(["sweep", "--grid", "env=dmc:cartpole_swingup", "seed=0", "--frames", "1000", "--dry-run",
+               "--no-estimate", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "estimated time" not in text and "1 cells ready" in text
+
+
+def test_a_cells_estimate_is_its_frames_at_the_measured_seconds_per_frame():
+    from otil.experiments.estimate import format_duration, seconds_per_frame
+    from otil.experiments.grid import normalize
+
+    p = normalize({"env_id": "dmc:cartpole_swingup", "frames": 10_000, "agent_overrides": {"hidden_dim": 16}},
+                  defaults={}, demos=None, check_demos=False)
+    slow = normalize({**p, "agent_overrides": {"hidden_dim": 512, "batch_size": 512}}, defaults={}, demos=None,
+                     check_demos=False)
+    fast_s, slow_s = seconds_per_frame(p), seconds_per_frame(slow)
+    assert 0 < fast_s < slow_s < 1.0  # a wider backbone's update costs more per frame
+    assert format_duration(7260) == "2 h 01 min" and format_duration(125) == "2 min" and format_duration(9) == "9 s"

@@ -62,9 +62,13 @@ def test_bad_demos(bad_demos, match):
 
 
 def test_top_k_out_of_range(demos):
-    for k in (0, 4, -1):
+    for k in (0, -1):
         with pytest.raises(RewarderInputError, match="top_k"):
             make_rewarder("otil", demos, top_k=k)
+    with pytest.warns(UserWarning, match=f"top_k=4 \\(given\\) is more than the {len(demos)} demos"):
+        assert make_rewarder("otil", demos, top_k=4).config.top_k == len(demos)  # the top 3 of 3
+    with pytest.warns(UserWarning, match="top_k=3 \\(the otil preset\\) is more than the 2 demos: using top_k=2"):
+        assert make_rewarder("otil", demos[:2]).config.top_k == 2
     with pytest.raises(RewarderInputError, match="top_k only applies"):
         make_rewarder("sil", demos, top_k=2)
 
@@ -147,6 +151,20 @@ def test_a_solve_at_its_iteration_cap_warns_once_and_is_counted(demos):
         warnings.simplefilter("error")
         r(smooth_traj(30, 4, 10))  # counted, not warned again
     assert r.last_info["non_converged"] == 2 and r.last_info["converged"] is False
+
+
+def test_temporal_ots_published_100_iterations_are_counted_not_warned_about(demos):
+    import warnings
+
+    r = make_rewarder("temporal_ot", demos)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r(smooth_traj(30, 4, 9))
+    assert r.last_info["non_converged"] == 1 and r.last_info["iterations"] == 100  # not converged, as published
+    from otil.ot import ConvergenceWarning
+
+    with pytest.warns(ConvergenceWarning, match="iteration cap"):  # a cap the user set is theirs to hear about
+        make_rewarder("temporal_ot", demos, max_iter=5)(smooth_traj(30, 4, 9))
 
 
 def test_relative_eps_scales_with_the_cost(demos):

@@ -375,3 +375,24 @@ def test_a_run_that_syncs_its_target_encoder_late_is_warned():
         warn_if_rarely_synced(enc, 50_000)  # first sync at a fifth of the run
         warn_if_rarely_synced({"preprocessor": "target_encoder", "sync_steps": 0}, 250)  # every P episodes
         warn_if_rarely_synced({"preprocessor": "agent_standardize", "sync_steps": 10_000}, 250)
+
+
+def test_a_demo_set_in_memory_is_written_into_the_run_and_resumes_from_there(tmp_path):
+    from otil.data.demos import DemoSet
+
+    full = load_demos(SHIPPED_DEMOS)
+    demos = DemoSet(observations=full.observations[:3], actions=full.actions[:3], rewards=full.rewards[:3],
+                    meta={"env_id": ENV})
+    out = tmp_path / "r"
+    kw = {**FAST, "demos": demos, "frames": 1000}
+    s = imitate(out=str(out), **kw)
+    saved = load_demos(str(out / "demos.npz"))
+    assert len(saved) == 3 and all(np.array_equal(a, b) for a, b in zip(saved.observations, demos.observations))
+    cfg = json.load(open(out / "config.json"))
+    assert cfg["args"]["demos"] == str(out / "demos.npz") and cfg["demos"]["num_demos"] == 3
+    assert s["expert_return"] == pytest.approx(np.mean(demos.returns))
+    assert resume_imitate(str(out), frames=2000, progress=False)["frames"] == 2000  # from the run's own file
+    with pytest.raises(DemoError, match="demos.npz already exists"):  # a new run over it: asked, not assumed
+        imitate(out=str(out), **kw)
+    with pytest.raises(DemoError, match="a demo file's path or an otil.data.DemoSet, got list"):
+        imitate(out=str(tmp_path / "r3"), **{**kw, "demos": [np.zeros((5, 5))]})

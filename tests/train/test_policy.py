@@ -90,5 +90,5 @@ def test_export_policy_makes_an_expert_with_the_same_demos_and_score(tmp_path, c
     assert main(["export", "policy", "--run", str(run), "--out", str(expert), "--overwrite"]) == 0
     assert main(["rl", "--resume", str(expert), "--frames", "2000"]) == 2  # no critic, no replay: says so
     assert "cannot train further: train a new run with --out" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--run RUN and --out DIR are required"):
-        main(["export", "policy", "--run", str(run)])
+    assert main(["export", "policy", "--run", str(run)]) == 2
+    assert "otil export: error: --run RUN and --out DIR are required" in capsys.readouterr().err

@@ -78,8 +78,7 @@ def test_rl_cli_backbone_and_action_repeat_flags(tmp_path, capsys):
     assert cfg["agent_config"]["update_every"] == 1 and cfg["args"]["env_kwargs"] == {"action_repeat": 4}
     rows = list(csv.DictReader((out / "train.csv").read_text().splitlines()))
     assert [int(r["length"]) for r in rows] == [250]  # 1000 frames / repeat 4
-    with pytest.raises(SystemExit, match="KEY=VALUE"):
-        main(["rl", "--env", "dmc:cartpole_swingup", "--agent", "update_every", "--out", str(tmp_path / "x")])
+    assert main(["rl", "--env", "dmc:cartpole_swingup", "--agent", "update_every", "--out", str(tmp_path / "x")]) == 2
 
 
 def test_a_finished_run_trains_further_with_a_larger_budget_as_if_planned(tmp_path):
@@ -119,3 +118,20 @@ def test_a_ddpg_expert_rolls_out_demos(tmp_path):
     assert load_demos(res["path"], obs="states").observations[0].shape == (501, 5)
     with pytest.raises(SystemExit):  # argparse refuses a backbone it does not know
         main(["rl", "--env", "dmc:cartpole_swingup", "--backbone", "td3", "--out", str(tmp_path / "x")])
+
+
+def test_off_a_terminal_a_run_prints_one_line_per_evaluation_instead_of_a_bar(tmp_path, capsys):
+    from otil.train.loop import LINES
+
+    kw = dict(env_id="dmc:cartpole_swingup", frames=1000, hidden_dim=16, seed_frames=500, eval_every=500,
+              eval_episodes=1)
+    rl(out=str(tmp_path / "a"), progress=True, **kw)  # pytest's stderr is not a terminal: lines, no bar
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("frame ")]
+    assert [line.split()[1] for line in lines] == ["0/1000", "500/1000", "1000/1000"], err
+    assert all("eval return" in line and "frames/s" in line and "ETA" in line for line in lines)
+    assert "frame/s]" not in err and "it/s" not in err  # no tqdm bar
+    rl(out=str(tmp_path / "b"), progress=LINES, **kw)  # --no-progress: the lines too
+    assert sum(line.startswith("frame ") for line in capsys.readouterr().err.splitlines()) == 3
+    rl(out=str(tmp_path / "c"), progress=False, **kw)  # a library call or a sweep cell: quiet
+    assert "frame " not in capsys.readouterr().err

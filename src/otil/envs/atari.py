@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from otil.envs.errors import EnvError
+from otil.suggest import did_you_mean
 
 
 def _snake(name: str) -> str:
@@ -44,7 +45,8 @@ def make_atari(*, name: str, obs: str = "pixels", seed: int = 0, frame_stack: in
         raise EnvError("Atari games are observed from pixels only: use obs='pixels'")
     if _snake(name) not in get_all_rom_ids():
         valid = ", ".join(sorted("".join(p.capitalize() for p in r.split("_")) for r in get_all_rom_ids()))
-        raise EnvError(f"unknown Atari game {name!r}; valid: {valid}")
+        hint = did_you_mean(name, valid.split(", "))
+        raise EnvError(f"unknown Atari game {name!r}{hint}; valid: {valid}")
     gym.register_envs(ale_py)
     env = gym.make(f"ALE/{name}-v5", frameskip=1, repeat_action_probability=0.0, full_action_space=False,
                    max_num_frames_per_episode=max_episode_frames)

@@ -26,6 +26,7 @@ import gymnasium as gym  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
 from otil.envs.errors import EnvError  # noqa: E402
+from otil.suggest import did_you_mean  # noqa: E402
 
 ALIASES = {"cup_catch": ("ball_in_cup", "catch")}
 
@@ -40,7 +41,8 @@ def parse_name(name: str) -> tuple[str, str]:
         if f"{domain}_{task}" == name:
             return domain, task
     valid = ", ".join(sorted(f"{d}_{t}" for d, t in suite.ALL_TASKS))
-    raise EnvError(f"unknown DMC task {name!r}; valid: {valid}")
+    hint = did_you_mean(name, (f"{d}_{t}" for d, t in suite.ALL_TASKS))
+    raise EnvError(f"unknown DMC task {name!r}{hint}; valid: {valid}")
 
 
 def _flatten(observation: dict[str, Any]) -> np.ndarray:

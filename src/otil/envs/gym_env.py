@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 
 from otil.envs.errors import EnvError
+from otil.suggest import did_you_mean
 
 
 class _Flatten(gym.ObservationWrapper):
@@ -48,10 +49,34 @@ class _Pixels(gym.Wrapper):
         return frame, r, term, trunc, {**info, "state": np.asarray(state, np.float32).ravel(), "pixels": frame}
 
 
+def import_env_module(name: str) -> str:
+    """``module:Env-v0`` -> ``Env-v0`` after importing ``module`` (which registers it), as ``gymnasium.make``
+    does with such ids; a plain id is returned as it is. A module that cannot be imported is an
+    `EnvError` that names it."""
+    import importlib
+
+    if ":" not in name:
+        return name
+    module, env_name = name.split(":", 1)
+    if not module or not env_name:
+        raise EnvError(f"gym:{name}: a custom environment id reads gym:MODULE:ENV-ID (e.g. gym:mypackage.envs:MyEnv-v0)")
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        raise EnvError(f"gym:{name}: cannot import {module!r} ({exc}); it must be importable from this Python "
+                       "(installed, or on PYTHONPATH) and register ENV-ID with gymnasium.register") from exc
+    return env_name
+
+
 def make_gym(*, name: str, obs: str = "states", seed: int = 0, **kw: Any) -> gym.Env:
+    """A gymnasium environment by id: ``Pendulum-v1``, or ``module:Env-v0`` for one that ``module``
+    registers (imported first, as ``gymnasium.make("module:Env-v0")`` does)."""
+    full, name = name, import_env_module(name)
     if name not in gym.registry:
-        close = sorted(k for k in gym.registry if name.split("-")[0].lower() in k.lower())[:10]
-        hint = f" (close: {', '.join(close)})" if close else ""
+        hint = did_you_mean(name, gym.registry) or ""
+        if not hint:
+            close = sorted(k for k in gym.registry if name.split("-")[0].lower() in k.lower())[:10]
+            hint = f" (close: {', '.join(close)})" if close else ""
         raise EnvError(f"unknown gymnasium environment {name!r}{hint}")
     if obs == "pixels":
         env = gym.make(name, render_mode="rgb_array", **kw)
@@ -69,6 +94,6 @@ def make_gym(*, name: str, obs: str = "states", seed: int = 0, **kw: Any) -> gym
     env.action_space.seed(seed)
     env.action_repeat = 1  # type: ignore[attr-defined]
     env.obs_kind = obs  # type: ignore[attr-defined]
-    env.env_id = f"gym:{name}"  # type: ignore[attr-defined]
+    env.env_id = f"gym:{full}"  # type: ignore[attr-defined]  # with its module: a resumed run imports it again
     env._otil_seed = seed  # type: ignore[attr-defined]
     return env

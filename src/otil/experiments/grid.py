@@ -16,6 +16,7 @@ from typing import Any
 from otil.envs import OBS_KINDS, PREFIXES
 from otil.rewards import OVERRIDES, preset_defaults, resolve_config
 from otil.rewards.errors import RewarderInputError
+from otil.suggest import did_you_mean
 
 #: grid keys that are ``imitate`` arguments (``env`` is ``env_id``)
 RUN_KEYS = ("env_id", "obs", "method", "seed", "frames", "demos", "eval_every", "eval_episodes", "checkpoint_every",
@@ -34,6 +35,10 @@ EXPERT_DIR = os.path.join(_REPO, "data", "experts")
 
 class SweepError(ValueError):
     """A sweep that cannot start: bad grid, missing demos, or a directory holding something else."""
+
+
+class MissingDemosError(SweepError):
+    """A cell whose task has no demonstrations yet (the message says how to make them)."""
 
 
 # -- the grid ------------------------------------------------------------------------------------------------
@@ -157,7 +162,7 @@ def resolve_demos(env_id: str, demos: str | dict[str, str] | None, *, pixels: bo
     if not os.path.isfile(path):
         shipped = ("" if DEMO_DIR != _SHIPPED else " (this otil is installed without the repository's data/demos, "
                    "so only cartpole_swingup ships; a clone with pip install -e . has walker_walk and cheetah_run too)")
-        raise SweepError(f"no demonstrations for {env_id} at {path}{shipped}; make them with 'otil expert --env "
+        raise MissingDemosError(f"no demonstrations for {env_id} at {path}{shipped}; make them with 'otil expert --env "
                          f"{env_id} ... --demos 10 --demos-out {task}.npz', or pass --demos FILE, --demos DIR (holding "
                          f"{task}.npz) or --demos {env_id}=FILE")
     return os.path.abspath(path)
@@ -172,11 +177,13 @@ def pixel_demos_command(env_id: str, states_file: str) -> str:
     return f"otil demos --expert {expert} --pixels --out {out}"
 
 
-def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | dict[str, str] | None) -> dict[str, Any]:
+def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | dict[str, str] | None,
+              check_demos: bool = True) -> dict[str, Any]:
     """Complete a cell's parameters and check them, so that no cell fails on a typo after the sweep started.
 
     Every ``imitate`` default is written out, so that an experiment's id does not depend on which of its
-    values were given explicitly.
+    values were given explicitly. ``check_demos=False``: everything but the demo file (a dry run's cells
+    that lack demos).
     """
     import inspect
 
@@ -215,7 +222,7 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
         raise SweepError(f"{env_id}: {exc}") from exc
     method = p["method"]
     if method not in METHODS:
-        raise SweepError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+        raise SweepError(f"unknown method {method!r}{did_you_mean(method, METHODS)}; valid: {', '.join(METHODS)}")
     if method == "dac":
         from otil.train.imitate import check_dac_overrides
 
@@ -232,13 +239,15 @@ def normalize(params: dict[str, Any], *, defaults: dict[str, Any], demos: str | 
             raise SweepError(f"{method} on {env_id}: {exc}") from exc
         default = preset_defaults(method, pixels=pixels, setting=setting)
         p["reward_overrides"] = {k: v for k, v in p["reward_overrides"].items() if default.get(k) != v}
+    if not check_demos:
+        return p
     p["demos"] = resolve_demos(env_id, p.get("demos") or demos, pixels=p["obs"] == "pixels")
     if p["obs"] == "pixels":
         import numpy as np
 
         with np.load(p["demos"]) as f:  # demo sets store one array per demo: pixels_0, pixels_1, ...
             if "pixels_0" not in f.files:
-                raise SweepError(f"{p['demos']} has no pixels; pixel runs need demos with frames. Record them from "
+                raise MissingDemosError(f"{p['demos']} has no pixels; pixel runs need demos with frames. Record them from "
                                  f"the state expert (a few minutes; the sweep then finds them): "
                                  f"{pixel_demos_command(env_id, p['demos'])}")
     return p

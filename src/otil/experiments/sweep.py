@@ -243,6 +243,28 @@ def sweep_command(out: str, *, grid: dict[str, list[Any]], suites: list[str] | N
     return shlex.join(parts)
 
 
+def dry_run_plan(cells: list[tuple[dict[str, Any], str, str]], *, defaults: dict[str, Any] | None,
+                 demos: str | dict[str, str] | None) -> dict[str, Any]:
+    """``--dry-run``: every cell checked and listed, those whose task lacks demonstrations included (with the
+    command that makes them), nothing written. ``planned``: the ids of the cells that can run; ``cells``: one
+    row per cell (id or None, group, label, params, the missing-demos message or None)."""
+    from otil.experiments.grid import MissingDemosError, cell_id, normalize
+
+    rows, planned = [], []
+    for params, label, group in cells:
+        try:
+            p = normalize(params, defaults=defaults or {}, demos=demos)
+        except MissingDemosError as exc:
+            p = normalize(params, defaults=defaults or {}, demos=None, check_demos=False)
+            rows.append({"id": None, "group": group, "label": label, "params": p, "missing": str(exc)})
+            continue
+        cid = cell_id(p)
+        if cid not in planned:
+            planned.append(cid)
+            rows.append({"id": cid, "group": group, "label": label, "params": p, "missing": None})
+    return {"planned": planned, "cells": rows}
+
+
 def sweep(
     out: str,
     *,
@@ -291,9 +313,9 @@ def sweep(
                             defaults=defaults)
     for group in groups.values():
         group["command"] = command
-    manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos, save=False)  # checks every cell
     if dry_run:
-        return {"planned": ids, "manifest": manifest}
+        return dry_run_plan(cells, defaults=defaults, demos=demos)
+    plan(out, cells, groups=groups, defaults=defaults, demos=demos, save=False)  # checks every cell
     with locked(out):  # from planning to the end of the run: no other process adds or runs cells in between
         _manifest, ids = plan(out, cells, groups=groups, defaults=defaults, demos=demos)
         return run(out, only=ids, **engine)

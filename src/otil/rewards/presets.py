@@ -58,6 +58,7 @@ from otil.rewards.config import (
 from otil.rewards.inputs import demo_arrays
 from otil.rewards.rewarder import Rewarder
 from otil.rewards.squash import SQUASHES
+from otil.suggest import did_you_mean
 
 #: the paper's five presets, then newer work (module doc)
 PAPER_PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
@@ -120,7 +121,7 @@ _CHOICES = {
 def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) -> dict[str, Any]:
     """The resolved Table 1 / Table 2 choices of ``preset`` for states or pixels."""
     if preset not in PRESETS:
-        raise RewarderInputError(f"unknown preset {preset!r}; valid: {', '.join(PRESETS)}")
+        raise RewarderInputError(f"unknown preset {preset!r}{did_you_mean(preset, PRESETS)}; valid: {', '.join(PRESETS)}")
     setting = setting or ("pixels" if pixels else "states")
     if setting not in SCALES:
         raise RewarderInputError(f"unknown setting {setting!r}; valid: {', '.join(SCALES)}")
@@ -272,7 +273,12 @@ def make_rewarder(
             setting = "atari"
     resolved = resolve_config(preset, pixels=arrays[0].ndim == 4, setting=setting, overrides=overrides)
     n_demos = min(len(arrays), resolved["num_demos"] or len(arrays))
-    if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:
-        raise RewarderInputError(f"top_k must be between 1 and the number of demos ({n_demos}), got {resolved['top_k']}")
+    if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:  # top-3 of 2 demos: the top 2
+        import warnings
+
+        given = "top_k" in overrides
+        warnings.warn(f"top_k={resolved['top_k']} ({'given' if given else f'the {preset} preset'}) is more than the "
+                      f"{n_demos} demos: using top_k={n_demos}", UserWarning, stacklevel=2)
+        resolved["top_k"] = n_demos
     config = RewarderConfig(preset=preset, overrides=tuple(sorted(overrides)), **resolved)
     return Rewarder(config=config, demos=arrays, encoder=encoder, device=device, seed=seed)

@@ -314,7 +314,12 @@ class Rewarder:
         self.episodes += 1
         if not info.converged:
             self.non_converged += 1
-            if self.non_converged == 1:
+            # TemporalOT's solver as published runs 100 log-domain iterations, converged or not: that is the
+            # method, not a problem to warn about on every first run (counted all the same); a cap or a
+            # tolerance the user set is warned about as for any other preset
+            as_published = (cfg.preset == "temporal_ot" and cfg.solver == "sinkhorn_log" and cfg.tol is None
+                            and "max_iter" not in cfg.overrides)
+            if self.non_converged == 1 and not as_published:
                 warnings.warn(f"the {cfg.solver} solve stopped at its iteration cap with marginal error "
                               f"{float(info.marginal_error.max()):.3g}: the plan does not match the trajectories' "
                               "masses. Raise max_iter or eps (or use eps_mode='relative' with unbounded costs); "

@@ -127,8 +127,11 @@ def make_demos(*, expert: str, out: str, num_demos: int = 10, seed: int = 1000, 
         if not (pixels or kind == "pixels"):
             raise DemoError("--frame-size sets the side of the recorded frames; add --pixels")
         env_kwargs["size"] = frame_size
-    env = make(env_id, obs=kind, seed=seed, **env_kwargs,
-               **({} if atari or kind == "pixels" else {"record_pixels": pixels}))
+    dmc_states = env_id.startswith("dmc:") and kind != "pixels"
+    if pixels and kind != "pixels" and not dmc_states:
+        raise DemoError(f"--pixels records DMC frames beside a state expert's states; {env_id} is not a DMC task "
+                        "(record a pixel run's demos instead: otil rl --obs pixels, then otil demos)")
+    env = make(env_id, obs=kind, seed=seed, **env_kwargs, **({"record_pixels": pixels} if dmc_states else {}))
     pixels = pixels or kind == "pixels"
 
     def record(obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -33,6 +33,7 @@ from otil.data.demos import DemoError, DemoSet, file_sha256
 from otil.rewards import OVERRIDES, PRESETS, make_rewarder, resolve_config
 from otil.rewards.adversarial import DACRewarder
 from otil.rewards.errors import RewarderInputError
+from otil.suggest import did_you_mean
 from otil.train import table2, warmstart
 from otil.train.loop import LoopConfig, write_summary
 from otil.train.provenance import provenance
@@ -161,7 +162,7 @@ def make_method_rewarder(
     """
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     if method not in METHODS:
-        raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+        raise RewarderInputError(f"unknown method {method!r}{did_you_mean(method, METHODS)}; valid: {', '.join(METHODS)}")
     if method == "dac":
         check_dac_overrides(overrides)
         kind = "pixels" if demos.observations[0].ndim == 4 else "states"
@@ -193,10 +194,33 @@ def check_demos(demos: DemoSet, env: Any, obs: str) -> None:
         raise DemoError(f"demo observations have per-step shape {got}, the environment's {obs} are {want}{hint}")
 
 
+def write_demo_set(demos: DemoSet, out: str, *, env_id: str, resume: bool, overwrite: bool) -> str:
+    """``out/demos.npz``, holding an in-memory demo set, so that the run records, checks and resumes from a
+    file as it does for ``--demos FILE``. Pixel stacks are written as their newest frames (3 RGB channels on
+    DMC, 1 grey on Atari), from which loading stacks them again."""
+    from otil.data.demos import save_demos
+
+    path = os.path.join(out, "demos.npz")
+    if os.path.exists(path):
+        if resume:
+            return path  # the run's own copy; resuming checks it against the run's record
+        if not overwrite:
+            raise DemoError(f"{path} already exists; pass overwrite=True to replace it, or pass its path as demos")
+    os.makedirs(out, exist_ok=True)
+    pixels = demos.obs == "pixels"
+    c = 1 if env_id.startswith("atari:") else 3
+    obs = [np.asarray(o) for o in demos.observations]
+    save_demos(path, env_id=demos.meta.get("env_id") or env_id, states=None if pixels else obs,
+               pixels=[o[:, -c:] for o in obs] if pixels else None, actions=list(demos.actions),
+               rewards=list(demos.rewards), made_by={"kind": "DemoSet passed to otil.imitate"},
+               action_repeat=demos.meta.get("action_repeat"), random_return=demos.meta.get("random_return"))
+    return path
+
+
 def imitate(
     *,
     env_id: str,
-    demos: str,
+    demos: str | DemoSet,
     out: str,
     method: str = "otil",
     obs: str | None = None,
@@ -205,7 +229,7 @@ def imitate(
     eval_every: int = 10_000,
     eval_episodes: int = 5,
     device: str = "cpu",
-    progress: bool = True,
+    progress: bool | str = True,
     checkpoint_every: int = 50_000,
     video: bool = False,
     action_repeat: int | None = None,
@@ -223,6 +247,9 @@ def imitate(
     init_from: str | None = None,
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
+
+    ``demos`` may also be a `otil.data.DemoSet` already in memory: it is written to ``out/demos.npz``
+    (`write_demo_set`) and the run goes on from that file.
 
     ``reward_overrides`` are any of `otil.rewards.OVERRIDES` (each ablation
     of Figures 7-12 is one of them); ``agent_overrides`` any field of the
@@ -244,7 +271,13 @@ def imitate(
     ``init_from``: start the agent from this finished run's (`otil.train.warmstart`: ORCA as its authors
     train it, after TemporalOT); one run at a time.
     """
-    kw = dict(env_id=env_id, demos=demos, method=method, obs=obs, frames=frames, eval_every=eval_every,
+    if isinstance(demos, DemoSet):
+        if seeds is not None:
+            raise ValueError("demos=DemoSet with seeds: save the set first (otil.data.save_demos) and pass its path")
+        demos = write_demo_set(demos, out, env_id=env_id, resume=resume, overwrite=overwrite)
+    elif not isinstance(demos, (str, os.PathLike)):
+        raise DemoError(f"demos must be a demo file's path or an otil.data.DemoSet, got {type(demos).__name__}")
+    kw = dict(env_id=env_id, demos=os.fspath(demos), method=method, obs=obs, frames=frames, eval_every=eval_every,
               eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every, video=video,
               action_repeat=action_repeat, env_kwargs=env_kwargs, agent_overrides=agent_overrides,
               reward_overrides=reward_overrides, backbone=backbone, wandb=wandb, compile_mode=compile_mode)
@@ -276,7 +309,7 @@ def imitate_job(
     """The `otil.train.run.Job` of one ``otil train`` run (see `imitate`), everything checked."""
     wandb, compile_mode = check_settings(wandb), check_mode(compile_mode)
     if method not in METHODS:
-        raise RewarderInputError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+        raise RewarderInputError(f"unknown method {method!r}{did_you_mean(method, METHODS)}; valid: {', '.join(METHODS)}")
     if method == "dac":
         check_dac_overrides(reward_overrides or {})
     elif unknown := sorted(set(reward_overrides or {}) - set(OVERRIDES)):
@@ -356,7 +389,7 @@ def imitate_job(
                compile_mode=compile_mode)
 
 
-def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
+def resume_imitate(run_dir: str, *, frames: int | None = None, progress: bool | str = True, device: str | None = None
                    ) -> dict[str, Any]:
     """Continue an ``otil train`` run from its last checkpoint, with the configuration it was started with.
 

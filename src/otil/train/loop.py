@@ -30,6 +30,7 @@ import csv
 import json
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +47,32 @@ from otil.train.wandb_log import log_video
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 TIME_KEYS = ("act", "env", "update", "rewarder", "eval")
+
+
+#: ``progress=`` value of a run that prints one line per evaluation and no bar (``--no-progress`` on the CLI)
+LINES = "lines"
+
+
+class EvalLines:
+    """What a run shows while it trains. ``progress=True``: a tqdm bar on a terminal, and one line per
+    evaluation when stderr is not one (a pipe, a log file, a batch job), where a bar would be one long
+    line; ``progress="lines"`` (`LINES`): the lines only; ``False``: nothing (library calls, sweep cells)."""
+
+    def __init__(self, progress: bool | str, *, total: int, start: int, label: str = "") -> None:
+        tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.bar = progress is True and tty
+        self.lines = progress == LINES or (progress is True and not tty)
+        self.total, self.start, self.label, self.t0 = total, start, label, time.time()
+
+    def __call__(self, frame: int, ret: float) -> None:
+        """frame 20000/100000  eval return 312.4  85 frames/s  ETA 0:15:41"""
+        if not self.lines:
+            return
+        fps = (frame - self.start) / max(time.time() - self.t0, 1e-9)
+        eta = (self.total - frame) / fps if fps > 0 else float("nan")
+        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if eta == eta and eta < 86400 * 30 else "-"
+        print(f"{self.label}frame {frame}/{self.total}  eval return {ret:.1f}  {fps:.0f} frames/s  ETA {eta_s}",
+              file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)
@@ -264,7 +291,7 @@ def train(
     config: LoopConfig,
     out: str,
     reward_fn: RewardFn | None = None,
-    progress: bool = True,
+    progress: bool | str = True,
     resume: bool = False,
     on_resume: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
@@ -328,10 +355,13 @@ def train(
         times["eval"] += clock() - t
         return ret
 
+    shown = EvalLines(progress, total=config.frames, start=step * repeat)
+
     def log_eval(ret: float) -> None:
         logs.evaluation(ret, frame=step * repeat, step=step, episode=episode, wall=time.time() - t0)
+        shown(step * repeat, ret)
 
-    bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not shown.bar, dynamic_ncols=True)
     metrics: dict[str, float] = {}
     try:
         while step < total_steps:

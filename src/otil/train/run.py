@@ -156,7 +156,7 @@ class Job:
     """``torch.compile`` the agent's losses in this mode (`otil.agents.compiled`); None: eager"""
 
 
-def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[str, Any]:
+def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool | str) -> dict[str, Any]:
     """Train one run in its directory, held by this process for the whole run."""
     with claim(job.out):
         job.start(resume, overwrite)
@@ -168,7 +168,7 @@ def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool) -> dict[
         return job.finish(summary)
 
 
-def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrite: bool, progress: bool,
+def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrite: bool, progress: bool | str,
               matmul_dtype: str = "float32", group_file: bool = True) -> dict[str, Any]:
     """Train the runs of K seeds (``OUT/seed_<s>``) in one process, one batched agent (`otil.train.seeds`).
 
@@ -238,7 +238,7 @@ def rl(
     eval_every: int = 10_000,
     eval_episodes: int = 5,
     device: str = "cpu",
-    progress: bool = True,
+    progress: bool | str = True,
     checkpoint_every: int = 50_000,
     resume: bool = False,
     env_kwargs: dict[str, Any] | None = None,
@@ -433,7 +433,7 @@ def group_resume_args(run_dir: str, command: str, frames: int | None, device: st
     return {**args, "seeds": group["seeds"], "matmul_dtype": group.get("matmul_dtype", "float32")}
 
 
-def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool = True, device: str | None = None
+def resume_rl(run_dir: str, *, frames: int | None = None, progress: bool | str = True, device: str | None = None
               ) -> dict[str, Any]:
     """Continue an ``otil rl`` run from its last checkpoint, with the configuration it was started with.
 

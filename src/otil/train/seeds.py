@@ -33,8 +33,8 @@ import numpy as np
 from tqdm import tqdm
 
 from otil.train import checkpoint as ckpt
-from otil.train.loop import (TIME_KEYS, LoopConfig, RunLogs, _finished_summary, checkpoint_state, clear_run_files,
-                             load_checkpoint, new_counters, restore, time_split, write_summary)
+from otil.train.loop import (TIME_KEYS, EvalLines, LoopConfig, RunLogs, _finished_summary, checkpoint_state,
+                             clear_run_files, load_checkpoint, new_counters, restore, time_split, write_summary)
 
 GROUP_FILE = "seeds.json"
 
@@ -98,7 +98,7 @@ def evaluate_seeds(envs: list[Any], agent: Any, episodes: int, step: int) -> lis
     return [float(v) for v in totals.mean(0)]
 
 
-def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress: bool = True, resume: bool = False,
+def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress: bool | str = True, resume: bool = False,
                 on_resume: Callable[[], None] | None = None) -> list[dict[str, Any]]:
     """Algorithm 1 for every seed of ``runs`` at once, with one batched ``agent``; a summary per seed.
 
@@ -173,8 +173,10 @@ def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress
             run.counters["last_eval"] = ret
             log.evaluation(ret, frame=step * repeat, step=step, episode=run.counters["episode"], wall=time.time() - t0)
             run.counters["next_eval"] += config.eval_every
+        shown(step * repeat, float(np.mean(rets)))
 
-    bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not progress, dynamic_ncols=True,
+    shown = EvalLines(progress, total=config.frames, start=step * repeat, label=f"{k} seeds (mean): ")
+    bar = tqdm(total=config.frames, initial=step * repeat, unit="frame", disable=not shown.bar, dynamic_ncols=True,
                desc=f"{k} seeds")
     interrupted = False
     try:
