@@ -12,12 +12,23 @@ nav:
   - Results: results.md
   - Concepts: concepts.md
   - "Tutorial: your own environment and demos": tutorial.md
+  - User guide: guide.md
   - Command line: cli.md
   - Reproducing the paper: reproduce.md
   - Rewarders in other libraries: integrations.md
   - Demonstrations: demonstrations.md
   - Troubleshooting: troubleshooting.md
-  - Benchmarks (development record): benchmarks.md
+  - Benchmarks (development record):
+      - benchmarks.md
+      - Rewarder speed: benchmarks/rewarder.md
+      - Training throughput: benchmarks/throughput.md
+      - Pixels: benchmarks/pixels.md
+      - Atari: benchmarks/atari.md
+      - Experts: benchmarks/experts.md
+      - Imitation from states: benchmarks/imitation.md
+      - Every reward: benchmarks/rewards.md
+      - Sweeps: benchmarks/sweeps.md
+  - Changelog: changelog.md
   - API:
       - otil.rewards: api/rewards.md
       - otil.ot: api/ot.md
@@ -27,6 +38,9 @@ nav:
       - otil.agents: api/agents.md
       - otil.experiments: api/experiments.md
       - otil.integrations: api/integrations.md
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
 hooks:
   - docs/hooks.py
 plugins:
@@ -42,6 +56,8 @@ plugins:
             members_order: source
             heading_level: 2
 markdown_extensions:
+  - pymdownx.arithmatex:
+      generic: true
   - admonition
   - tables
   - toc:

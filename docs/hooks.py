@@ -1,4 +1,5 @@
-"""MkDocs hook: the command-line reference is generated from otil's own argparse parser, so it never drifts."""
+"""MkDocs hooks: the command-line reference is generated from otil's own argparse parser, so it never drifts,
+and the changelog page is the repository's CHANGELOG.md."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import os
 import sys
 
 MARKER = "<!-- otil-cli-reference -->"
+CHANGELOG = "<!-- otil-changelog -->"
 
 
 def _reference() -> str:
@@ -22,5 +24,13 @@ def _reference() -> str:
     return "\n".join(out)
 
 
+def _changelog() -> str:
+    with open(os.path.join(os.path.dirname(__file__), "..", "CHANGELOG.md")) as f:
+        text = f.read()
+    return text.split("\n", 1)[1]  # below its own title: the page has one
+
+
 def on_page_markdown(markdown: str, **_kwargs: object) -> str:
+    if CHANGELOG in markdown:
+        markdown = markdown.replace(CHANGELOG, _changelog())
     return markdown.replace(MARKER, _reference()) if MARKER in markdown else markdown

@@ -16,6 +16,19 @@ def test_docs_build_strict(tmp_path):
     assert "otil sweep" in cli and "--grid" in cli  # generated from the parser, not hand-written
     api = (tmp_path / "site" / "api" / "rewards" / "index.html").read_text()
     assert "make_rewarder" in api and "resolve_config" in api
+    import glob
+    import re
+
+    pages = {p: open(p).read() for p in glob.glob(str(tmp_path / "site" / "**" / "*.html"), recursive=True)}
+    raw = {p: m.group(0) for p, html in pages.items()
+           if (m := re.search(r":(func|class|meth|mod|attr|data|exc|obj):`", html))}
+    assert not raw, raw  # a reST role the Markdown renderer shows as text
+    assert 'class="autorefs autorefs-internal"' in api  # `otil.x` names in docstrings are links
+    concepts = (tmp_path / "site" / "concepts" / "index.html").read_text()
+    assert concepts.count('class="arithmatex"') >= 8 and "$$" not in concepts  # equations go to MathJax
+    assert "Eq. 5" in concepts and "\\mu^*" in concepts
+    changelog = (tmp_path / "site" / "changelog" / "index.html").read_text()
+    assert "Keep a Changelog" in changelog and "0.2.0" in changelog
 
 
 def test_the_numpy_example_of_the_docs_runs():

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: the public names importable from ``otil`` itself, and where they live (imported on first use, so that
 #: ``import otil`` stays light)

@@ -32,7 +32,7 @@ def _seeds_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def _compile_flag(parser: argparse.ArgumentParser) -> None:
-    """--compile of ``otil rl``, ``otil expert`` and ``otil train`` (`otil.agents.compiled`)."""
+    """--compile of ``otil rl``, ``otil expert`` and ``otil train`` ([`otil.agents.compiled`][otil.agents.compiled])."""
     # otil.agents.compiled.COMPILE_MODES, spelled out so that the parser needs no torch (a test keeps them equal)
     parser.add_argument("--compile", choices=["default", "reduce-overhead"], default=None, metavar="MODE",
                         help="torch.compile the backbone's critic and actor losses (SAC, DDPG, DrQ-v2): 'default', or "
@@ -41,7 +41,7 @@ def _compile_flag(parser: argparse.ArgumentParser) -> None:
 
 
 def _wandb_flags(parser: argparse.ArgumentParser) -> None:
-    """--wandb and its settings (``otil rl``, ``otil train``, ``otil sweep``; `otil.train.wandb_log`)."""
+    """--wandb and its settings (``otil rl``, ``otil train``, ``otil sweep``; [`otil.train.wandb_log`][otil.train.wandb_log])."""
     parser.add_argument("--wandb", action="store_true",
                         help="also log to Weights & Biases (TensorBoard's scalars and the evaluation videos; "
                         "WANDB_MODE=offline logs without a network); pip install 'otil[wandb]'")

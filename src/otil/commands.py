@@ -23,7 +23,7 @@ class UsageError(ValueError):
 
 def _run_progress(args: argparse.Namespace) -> bool | str:
     """A training command's display: the bar (lines off a terminal), or with --no-progress one line per
-    evaluation (`otil.train.loop.EvalLines`)."""
+    evaluation ([`otil.train.loop.EvalLines`][otil.train.loop.EvalLines])."""
     from otil.train.loop import LINES
 
     return LINES if args.no_progress else True

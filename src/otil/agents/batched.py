@@ -9,10 +9,10 @@ own numpy generator (seed-phase actions, replay indices) and its own replay buff
 
 Written by hand rather than with ``torch.func.vmap`` over ``functional_call``: with explicit batched
 products the forward and backward are a handful of kernels per layer, and a seed's slice converts to
-and from a plain `otil.agents.sac.SAC` (``nn.Linear`` weights are ``(out, in)``) with no
+and from a plain [`otil.agents.sac.SAC`][otil.agents.sac.SAC] (``nn.Linear`` weights are ``(out, in)``) with no
 functorch state, so each seed checkpoints, evaluates and resumes as a separate run.
 
-The maths per seed is `otil.agents.sac.SAC`'s (clipped double-Q target, tanh-Gaussian actor,
+The maths per seed is [`otil.agents.sac.SAC`][otil.agents.sac.SAC]'s (clipped double-Q target, tanh-Gaussian actor,
 temperature tuned to entropy -|A|, Polyak targets); only the noise is drawn as one tensor for all seeds,
 so runs are identical in distribution to separate ones, not bitwise.
 """
@@ -117,7 +117,7 @@ class BatchedSAC(StackedAgents):
         q1, q2 = (self.q1_target, self.q2_target) if target else (self.q1, self.q2)
         return q1(x).squeeze(-1), q2(x).squeeze(-1)
 
-    #: the loss methods ``--compile`` compiles (`otil.agents.compiled`)
+    #: the loss methods ``--compile`` compiles ([`otil.agents.compiled`][otil.agents.compiled])
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
@@ -260,7 +260,7 @@ class BatchedDDPG(StackedAgents):
         a = mu if eval_mode else (mu + self.std(step) * torch.randn_like(mu)).clamp(-1.0, 1.0)
         return a[:, 0].cpu().numpy()
 
-    #: the loss methods ``--compile`` compiles (`otil.agents.compiled`)
+    #: the loss methods ``--compile`` compiles ([`otil.agents.compiled`][otil.agents.compiled])
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,

@@ -122,7 +122,7 @@ class DQN:
                 tp.lerp_(p, c.tau)
         return {"q_loss": float(loss.detach()), "q": float(q.mean().detach()), "epsilon": self.epsilon(step)}
 
-    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (`otil.train.policy`)
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps ([`otil.train.policy`][otil.train.policy])
     POLICY = ("q",)
 
     def state_dict(self) -> dict[str, Any]:

@@ -253,7 +253,7 @@ class DrQv2:
         a = mu + self.std(step) * torch.randn_like(mu)
         return a.clamp(-1.0, 1.0).cpu().numpy()
 
-    #: the loss methods ``--compile`` compiles (`otil.agents.compiled`)
+    #: the loss methods ``--compile`` compiles ([`otil.agents.compiled`][otil.agents.compiled])
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
@@ -326,7 +326,7 @@ class DrQv2:
                 tp.lerp_(p, c.tau)
         return out
 
-    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (`otil.train.policy`)
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps ([`otil.train.policy`][otil.train.policy])
     POLICY = ("encoder", "actor")
 
     def state_dict(self) -> dict[str, Any]:

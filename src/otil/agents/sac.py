@@ -147,7 +147,7 @@ class SAC:
             a = self.actor.sample(o)[0]
         return a[0].cpu().numpy()
 
-    #: the loss methods ``--compile`` compiles (`otil.agents.compiled`)
+    #: the loss methods ``--compile`` compiles ([`otil.agents.compiled`][otil.agents.compiled])
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
@@ -204,7 +204,7 @@ class SAC:
         """Polyak averaging of the target critic: theta' <- theta' + tau (theta - theta')."""
         torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)
 
-    #: the modules acting needs: what a policy-only ``agent.pt`` keeps (`otil.train.policy`)
+    #: the modules acting needs: what a policy-only ``agent.pt`` keeps ([`otil.train.policy`][otil.train.policy])
     POLICY = ("actor",)
 
     def state_dict(self) -> dict[str, Any]:

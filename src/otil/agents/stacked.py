@@ -3,7 +3,7 @@
 Every layer holds K weight matrices, ``W: (K, in, out)``, and applies them with one ``baddbmm`` to inputs
 ``(K, B, in)``. Each stacked module converts to and from K plain ``nn.Sequential`` networks
 (``nn.Linear`` weights are ``(out, in)``), and `StackedAgents` does the same for whole agents:
-weights, Adam moments and step counts, generators. `otil.agents.batched` builds K SAC and K DDPG
+weights, Adam moments and step counts, generators. [`otil.agents.batched`][otil.agents.batched] builds K SAC and K DDPG
 agents on these.
 """
 

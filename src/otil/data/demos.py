@@ -52,7 +52,7 @@ def file_sha256(path: str) -> str:
 
 @dataclass(frozen=True)
 class DemoSet:
-    """Loaded demonstrations of one observation kind (what `otil.rewards.make_rewarder` takes)."""
+    """Loaded demonstrations of one observation kind (what [`otil.rewards.make_rewarder`][otil.rewards.make_rewarder] takes)."""
 
     observations: list[np.ndarray]
     """per demo, (T_i + 1, d) states or (T_i + 1, 3 * stack, H, W) pixel stacks"""

@@ -1,4 +1,4 @@
-"""Demonstrations from other formats into otil's (`otil.data.save_demos`).
+"""Demonstrations from other formats into otil's ([`otil.data.save_demos`][otil.data.save_demos]).
 
 - `import_rot`: ROT's released ``expert_demos.pkl`` (Haldar et al. 2022),
   a pickled list ``[pixels (N, T, C, H, W), states (N, T, d), actions (N, T, a),

@@ -39,7 +39,7 @@ def make(env_id: str, obs: str | None = None, seed: int = 0, **kw: Any) -> gym.E
     ``seed`` seeds the environment's own generator (episode initial states). The other keyword
     arguments are the environment's:
 
-    - DMC (`otil.envs.dmc.DMCEnv`): ``action_repeat`` (2), ``frame_stack`` (3, pixels),
+    - DMC ([`otil.envs.dmc.DMCEnv`][otil.envs.dmc.DMCEnv]): ``action_repeat`` (2), ``frame_stack`` (3, pixels),
       ``size`` (84, pixels), ``camera`` (the domain's usual one), ``record_pixels`` (False: put the
       3 x 84 x 84 frame into ``info`` on states).
     - Atari (`otil.envs.atari.make_atari`): ``frame_stack`` (4), ``noop_max`` (30),

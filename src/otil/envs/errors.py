@@ -1,4 +1,4 @@
-"""Errors of `otil.envs`."""
+"""Errors of [`otil.envs`][otil.envs]."""
 
 
 class EnvError(ValueError):

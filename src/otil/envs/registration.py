@@ -9,7 +9,7 @@
 
 Ids: ``otil/dmc-<domain>_<task>-v0`` for every DeepMind Control Suite task, and
 ``otil/atari-<Game>-v0`` for the Atari games of the paper's suites. ``gym.make``'s keyword arguments
-go to `otil.envs.make`: ``obs`` ("states" or "pixels"), ``seed``, and the environment's own
+go to [`otil.envs.make`][otil.envs.make]: ``obs`` ("states" or "pixels"), ``seed``, and the environment's own
 (DMC: ``action_repeat``, ``frame_stack``, ``size``, ``camera``, ``record_pixels``; Atari:
 ``frame_stack``, ``noop_max``, ``max_episode_frames``). Episodes end where the environment ends them (DMC: 1000 frames),
 so no ``TimeLimit`` is added. Other games: ``otil.envs.make("atari:<Game>")``.

@@ -1,12 +1,12 @@
 """One sweep cell in its own process: ``python -m otil.experiments.cell PARAMS_JSON RUN_DIR THREADS``.
 
-Runs `otil.train.imitate.imitate` with the parameters in PARAMS_JSON,
+Runs [`otil.train.imitate.imitate`][otil.train.imitate.imitate] with the parameters in PARAMS_JSON,
 resuming from ``RUN_DIR/checkpoint.pt`` when there is one. Exit codes: 0 the
 run finished, 130 it was stopped (SIGINT / SIGTERM) and checkpointed, 1 it
 failed, with the traceback in ``RUN_DIR/error.txt``.
 
 ``python -m otil.experiments.cell --seeds THREADS RUN_DIR...`` (``otil sweep --batch-seeds``) runs
-cells that differ only in their seed as one group of seeds in this process (`otil.train.seeds`;
+cells that differ only in their seed as one group of seeds in this process ([`otil.train.seeds`][otil.train.seeds];
 each ``RUN_DIR/params.json`` holds its cell's parameters), resumed when every cell has a checkpoint
 and started over when none has; a group in between (an attempt that failed before its first
 checkpoint) runs its cells one after the other. A failure is written to every cell's ``error.txt``.

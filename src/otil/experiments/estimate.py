@@ -5,7 +5,7 @@ settings) of the plan, `seconds_per_frame` builds the run's environment and back
 would, fills a replay with one batch of random steps, and times what a training step costs once the
 seed phase is over: an environment step, an action, and an update (divided by ``update_every``). A
 cell's estimate is its frames times that, divided by the action repeat. Evaluation episodes, the
-rewarder (a few percent of a states run, `otil.train.loop`'s time split) and the seed phase are not
+rewarder (a few percent of a states run, [`otil.train.loop`][otil.train.loop]'s time split) and the seed phase are not
 counted, so read it as the order of magnitude of the training itself, on this machine, with the threads
 this process has.
 """

@@ -1,6 +1,6 @@
 """Planning a sweep: the grid (``--grid KEY=V1,V2``), each cell's parameters completed and checked, its demos, its id.
 
-A cell is one call of `otil.train.imitate.imitate`. `normalize` writes out every default and
+A cell is one call of [`otil.train.imitate.imitate`][otil.train.imitate.imitate]. `normalize` writes out every default and
 checks the cell (method, overrides, backbone, demos) before anything runs; `cell_id` names it
 readably and ends in a digest of every parameter, demo contents included.
 """

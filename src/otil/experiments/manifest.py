@@ -55,7 +55,7 @@ def load_manifest(out: str) -> dict[str, Any]:
 
 def cell_dir(cid: str, *, manifest: str = MANIFEST) -> str:
     """A cell's run directory, ``cells/<id>``, for a well-formed id (ASCII letters, digits and ``._=-``, as
-    `otil.experiments.grid.cell_id` makes them); anything else was not written by otil."""
+    [`otil.experiments.grid.cell_id`][otil.experiments.grid.cell_id] makes them); anything else was not written by otil."""
     from otil.experiments.grid import MAX_ID
 
     if (not isinstance(cid, str) or not cid or len(cid) > MAX_ID or cid in (".", "..")

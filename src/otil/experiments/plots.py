@@ -1,6 +1,6 @@
 """The report's figures: learning curves (Figures 4-6), normalised final returns (Figures 7-12), IQM intervals.
 
-Every band and bar is the interval of `otil.experiments.stats` and says so on its axis;
+Every band and bar is the interval of [`otil.experiments.stats`][otil.experiments.stats] and says so on its axis;
 legends sit beside or under the data, never over it.
 """
 

@@ -100,7 +100,7 @@ def report(paths: list[str], out: str, *, partial: bool = False, strict: bool = 
 
     Runs that have not finished are left out and listed (``left_out``), or with ``partial`` drawn with the
     others and counted in the table's seeds column. A run that repeats another's configuration and seed
-    (`otil.experiments.runs.duplicates`: a copied directory, a command run twice) is one seed, not
+    ([`otil.experiments.runs.duplicates`][otil.experiments.runs.duplicates]: a copied directory, a command run twice) is one seed, not
     two: it is left out and listed (``duplicates``), or with ``strict`` refused (`DuplicateRunsError`).
     """
     found = find_runs(paths)

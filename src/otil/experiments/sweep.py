@@ -5,7 +5,7 @@
                          and the groups (suites or the grid) with each cell's label in their figure
       cells/<id>/        one ``otil train`` run directory per cell, plus params.json and log.txt
 
-A cell is one call of `otil.train.imitate.imitate`; its id is readable
+A cell is one call of [`otil.train.imitate.imitate`][otil.train.imitate.imitate]; its id is readable
 (task, observations, method, overrides, seed) and ends in a digest of every
 parameter, demo contents included, so the same experiment always lands in the
 same directory and a changed one never reuses it. Overrides equal to the
@@ -36,7 +36,7 @@ share a GPU) to the cluster at ``address`` (None starts a local instance). On
 a multi-machine cluster the sweep directory and the demos must be on a
 filesystem every node sees, and every node needs otil installed. With ``batch_seeds``
 (``--batch-seeds``) the cells that differ only in their seed (SAC or DDPG from states) run as one process,
-a batched group of seeds (`otil.train.seeds`), on either engine.
+a batched group of seeds ([`otil.train.seeds`][otil.train.seeds]), on either engine.
 
 Modules: `otil.experiments.grid` plans (grid, checks, demos, cell ids),
 `otil.experiments.manifest` keeps the manifest and the lock, `otil.experiments.engines`
@@ -76,7 +76,7 @@ def run(
     """Run every cell of the sweep at ``out`` that has not finished (``only``: just these ids).
 
     ``batch_seeds``: cells that differ only in their seed (SAC or DDPG from states) run in one process as one
-    batched group of seeds (`otil.train.seeds`), each still its own cell and run directory.
+    batched group of seeds ([`otil.train.seeds`][otil.train.seeds]), each still its own cell and run directory.
     ``wandb``: each cell logs to Weights & Biases too, as a run named by its cell id in the group
     ``wandb["group"]`` (default: the sweep directory's name); the settings reach the cells through
     ``OTIL_WANDB``, so they are not part of the cells' parameters or ids. ``slurm``: the

@@ -33,7 +33,7 @@ class OTRewardWrapper(gym.Wrapper):
     Args:
         env: any gymnasium environment whose observations the rewarder takes.
         rewarder: a callable ``(T, ...) observations -> (T,) rewards``, e.g.
-            `otil.rewards.make_rewarder`'s result.
+            [`otil.rewards.make_rewarder`][otil.rewards.make_rewarder]'s result.
         reward: "zero" (default: hide the true reward) or "env" (pass it through).
         on_episode: called as ``on_episode(rewards, next_obs)`` at each episode's end.
     """

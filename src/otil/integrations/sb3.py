@@ -43,7 +43,7 @@ class OTRelabelCallback(BaseCallback):
 
     Args:
         rewarder: a callable ``(T, d) next observations -> (T,) rewards``
-            (`otil.rewards.make_rewarder`'s result).
+            ([`otil.rewards.make_rewarder`][otil.rewards.make_rewarder]'s result).
         verbose: SB3's verbosity.
 
     The mean imitation and true returns of finished episodes go to SB3's
@@ -126,7 +126,7 @@ class OTRolloutCallback(BaseCallback):
 
     Args:
         rewarder: a callable ``(T, d) next observations -> (T,) rewards``
-            (`otil.rewards.make_rewarder`'s result).
+            ([`otil.rewards.make_rewarder`][otil.rewards.make_rewarder]'s result).
         verbose: SB3's verbosity.
 
     Supported: PPO and A2C with a plain ``RolloutBuffer`` on array observations and any number of

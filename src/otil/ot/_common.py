@@ -1,4 +1,4 @@
-"""Input checks and small helpers shared by the solvers of `otil.ot`.
+"""Input checks and small helpers shared by the solvers of [`otil.ot`][otil.ot].
 
 Every solver takes a cost tensor ``C`` of shape ``(..., n, m)`` and optional
 weights ``a`` of shape ``(..., n)`` and ``b`` of shape ``(..., m)``. Weights are

@@ -17,7 +17,7 @@ coupling set M(a, b). The reward of Eq. (6) is r_i = -sum_j L(P*)_ij P*_ij.
   P <- Sinkhorn(2 L(P), eps), as POT's ``entropic_gromov_wasserstein``.
 
 GW is non-convex: both return a stationary point, which depends on the start.
-Costs are assumed symmetric (every cost of `otil.rewards` is).
+Costs are assumed symmetric (every cost of [`otil.rewards`][otil.rewards] is).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def gw(
 ) -> Tensor | tuple[Tensor, SolverInfo]:
     """Gromov-Wasserstein coupling between intra-costs C1 ``(..., n, n)`` and C2 ``(..., m, m)``.
 
-    Batch dims broadcast; weights as in `otil.ot.sinkhorn`. Solved in
+    Batch dims broadcast; weights as in [`otil.ot.sinkhorn`][otil.ot.sinkhorn]. Solved in
     float64, returned in C1's dtype. ``tol`` bounds the relative or absolute
     energy change (conditional gradient, as POT's tol_rel / tol_abs) or the
     L1 change of the plan (entropic).

@@ -10,7 +10,7 @@ optimisation-free **Minimum-Distance** reward of Dong, Omori and Ross (2025,
 "Is Optimal Transport Necessary for Inverse Reinforcement Learning?",
 arXiv:2506.06793, Sec. 4.1): r_i = -a_i min_j c(x_i, e_j), the distance to
 the nearest expert state, whatever its time. Restricted to a band
-(`otil.ot.masks.band_mask`) it is their **Segment-Matching** reward
+([`otil.ot.masks.band_mask`][otil.ot.masks.band_mask]) it is their **Segment-Matching** reward
 (Sec. 4.2): agent step i is matched to the nearest state of the demo segment
 at the same relative time, i/n ~ j/m, of half-width k steps. Either costs one
 pass over C: linear in the number of demo steps per agent step.

@@ -373,7 +373,7 @@ def sinkhorn(
         mask: optional boolean ``(..., n, m)`` (broadcast to ``C``): the plan is
             exactly 0 where it is False, and the problem is solved over the
             plans supported on the mask (TemporalOT's masked OT, Fu et al. 2024;
-            see `otil.ot.masks`). Every row and column with mass needs an
+            see [`otil.ot.masks`][otil.ot.masks]). Every row and column with mass needs an
             allowed entry.
 
     Returns:

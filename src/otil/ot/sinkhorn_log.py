@@ -19,7 +19,7 @@ Because the last update is a row update, every row of the plan sums exactly
 to a_i (1/T for uniform weights) whether or not the iteration has converged,
 and the column marginal carries all the error. At eps = 0.01 and 100
 iterations it has not converged, so this plan differs from
-`otil.ot.sinkhorn`'s (over-relaxed, ending on a column update, run to a
+[`otil.ot.sinkhorn`][otil.ot.sinkhorn]'s (over-relaxed, ending on a column update, run to a
 tolerance); the ``temporal_ot`` preset uses this one to give its authors'
 rewards.
 
@@ -155,7 +155,7 @@ def sinkhorn_log(
             for every batch element (the authors' ``stopThr``, 1e-9); 0 never stops early.
         mask: optional boolean ``(..., n, m)``: the plan is exactly 0 where False (masked OT).
         return_info: also return a `SolverInfo`; its ``marginal_error`` is the L1 error of both
-            marginals, as for `otil.ot.sinkhorn` (the rows' part is 0 up to rounding).
+            marginals, as for [`otil.ot.sinkhorn`][otil.ot.sinkhorn] (the rows' part is 0 up to rounding).
         warn: a `ConvergenceWarning` when the L1 marginal error is above 1e-3 at the end (off by
             default: at the authors' 100 iterations it usually is, and that is their reward).
 

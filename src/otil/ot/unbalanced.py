@@ -20,7 +20,7 @@ pay for transporting it; the plan's total mass is no longer 1.
 Iterations are log-domain (always finite) and batched over all elements; they
 stop when no potential moves by more than ``tol`` (in units of eps) over a check.
 Padding (zero weights) and masks carry exactly zero mass, as in
-`otil.ot.sinkhorn`.
+[`otil.ot.sinkhorn`][otil.ot.sinkhorn].
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def sinkhorn_unbalanced(
     """Unbalanced entropic plan (module doc) for a batch of costs ``(..., n, m)``.
 
     Args:
-        C: costs ``(..., n, m)``, as `otil.ot.sinkhorn`.
+        C: costs ``(..., n, m)``, as [`otil.ot.sinkhorn`][otil.ot.sinkhorn].
         a: row weights ``(..., n)`` (normalised to unit mass; zeros are padding); uniform when None.
         b: column weights ``(..., m)``, likewise.
         eps: entropic regularisation (absolute).

@@ -31,7 +31,7 @@ from otil.rewards.inputs import check_traj, demo_arrays
 
 
 class DACRewarder:
-    """Discriminator reward of DAC; ``rewarder(next_obs) -> (T,)`` like `otil.rewards.Rewarder`."""
+    """Discriminator reward of DAC; ``rewarder(next_obs) -> (T,)`` like [`otil.rewards.Rewarder`][otil.rewards.Rewarder]."""
 
     def __init__(
         self,

@@ -1,8 +1,8 @@
 """Every choice of Table 1 as one frozen record, and the names of each choice's options.
 
-`RewarderConfig` is what `otil.rewards.make_rewarder` resolves a
+`RewarderConfig` is what [`otil.rewards.make_rewarder`][otil.rewards.make_rewarder] resolves a
 preset and its overrides into, what a checkpoint stores, and what
-`otil.rewards.Rewarder` runs.
+[`otil.rewards.Rewarder`][otil.rewards.Rewarder] runs.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ EPS_MODES = ("absolute", "relative")
 
 @dataclass(frozen=True)
 class RewarderConfig:
-    """Every choice of Table 1, resolved. Build one with `otil.rewards.make_rewarder`."""
+    """Every choice of Table 1, resolved. Build one with [`otil.rewards.make_rewarder`][otil.rewards.make_rewarder]."""
 
     preset: str
     """the preset the config started from (otil, pwil, sil, gwil, gdtw)"""

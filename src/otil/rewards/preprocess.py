@@ -4,7 +4,7 @@ A preprocessor maps a trajectory ``(T, ...)`` of observations to embeddings
 ``(T, k)``. The rewarder passes expert demonstrations and agent rollouts through
 the *same instance*, so both sides always live in the same space.
 
-Life cycle, driven by `otil.rewards.Rewarder`:
+Life cycle, driven by [`otil.rewards.Rewarder`][otil.rewards.Rewarder]:
 
 1. ``fit_demos(demos)`` once, when the rewarder is built;
 2. per agent episode, ``observe(agent_obs)`` (rolling statistics), then

@@ -22,15 +22,15 @@ TemporalOT: Fu et al., NeurIPS 2024 (masked OT Eq. (6), context cost Eq. (5);
 as their ``main.py`` runs it: ``--mask_k 10`` (10 is also ORCA's
 reimplementation; 2 is only the class default of their ``models/temporalot.py``),
 context 3, eps 0.01, their solver (plain log-domain Sinkhorn, 100 iterations,
-ending on a row update: `otil.ot.sinkhorn_log`), the closest demo, ROT's
-automatic reward scale). ORCA: Huey et al., ICML 2025 (`otil.ot.orca`;
+ending on a row update: [`otil.ot.sinkhorn_log`][otil.ot.sinkhorn_log]), the closest demo, ROT's
+automatic reward scale). ORCA: Huey et al., ICML 2025 ([`otil.ot.orca`][otil.ot.orca];
 the same context-3 cost as TemporalOT, as in their ``models/rl.py``,
 ``context_num: 3``, the shifts taken at the demo's full resolution; started
 from scratch unless ``otil train --init-from`` a TemporalOT run, as their
 ``train.sh`` does; subgoals every 10th demo step and a running reward scale
 are otil's choices, as the coverage probability of 500 subgoals underflows,
 see ORCA_SUBSAMPLE). Min-Distance and Segment-Matching: Dong, Omori
-and Ross 2025 (`otil.ot.nearest`); the segment half-width k = 10 steps is
+and Ross 2025 ([`otil.ot.nearest`][otil.ot.nearest]); the segment half-width k = 10 steps is
 otil's choice.
 
 Table 1's "None" squashing is the linear s(x) = alpha x with the setting's

@@ -53,7 +53,7 @@ from otil.rewards.squash import SQUASHES, squash
 class Rewarder:
     """Turns an agent trajectory into one OT pseudo-reward per observation.
 
-    Build with `otil.rewards.make_rewarder`. Call ``rewarder(obs)``
+    Build with [`otil.rewards.make_rewarder`][otil.rewards.make_rewarder]. Call ``rewarder(obs)``
     with ``obs`` of shape ``(T, d)`` or ``(T, C, H, W)``; get a float32 numpy
     array ``(T,)``. ``last_info`` describes the last call: ``chosen`` (demo
     indices aggregated), ``costs`` (per-demo OT costs), ``iterations`` and

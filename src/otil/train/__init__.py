@@ -7,7 +7,7 @@
 
 Each returns the run's summary (``summary.json``: final evaluation return, frames, wall time and its
 split, the normalised score when imitating); a group returns each seed's. ``resume_imitate`` /
-``resume_rl`` continue a run from its directory. (``otil.train.imitate`` is the function; the module of
+``resume_rl`` continue a run from its directory. (`[`otil.train.imitate`][otil.train.imitate]` is the function; the module of
 the same name is imported by its path: ``from otil.train.imitate import LoopRewarder``.)
 """
 

@@ -52,7 +52,7 @@ def expert(*, env_id: str, out: str, seeds: list[int], frames: int, progress: bo
            **kw: Any) -> dict[str, Any]:
     """Train one ``rl`` run per seed (Section 4.1: 10 seeds) and keep the best by final evaluation return.
 
-    Runs live in ``<out>/seed_<s>`` and take every `otil.train.run.rl` keyword (``backbone``,
+    Runs live in ``<out>/seed_<s>`` and take every [`otil.train.run.rl`][otil.train.run.rl] keyword (``backbone``,
     ``obs``, ``device``, ``eval_every``, ``eval_episodes``, ``checkpoint_every``, ...). A finished seed
     is not rerun; one that finished with fewer frames than ``frames`` trains further from its final
     checkpoint; an interrupted one resumes. A seed started with other settings is refused.

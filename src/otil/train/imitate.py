@@ -248,7 +248,7 @@ def imitate(
 ) -> dict[str, Any]:
     """Train ``method`` from the observations in the demo file ``demos`` (Algorithm 1).
 
-    ``demos`` may also be a `otil.data.DemoSet` already in memory: it is written to ``out/demos.npz``
+    ``demos`` may also be a [`otil.data.DemoSet`][otil.data.DemoSet] already in memory: it is written to ``out/demos.npz``
     (`write_demo_set`) and the run goes on from that file.
 
     ``reward_overrides`` are any of `otil.rewards.OVERRIDES` (each ablation
@@ -256,19 +256,19 @@ def imitate(
     backbone's config; ``backbone`` picks one of `otil.train.run.BACKBONES`
     (states: ``sac``, the default, or ``ddpg``). ``action_repeat`` overrides the environment's (DMC: 2);
     demos recorded at a smaller repeat that divides it are subsampled to match
-    (`otil.data.load_demos`'s ``stride``). Everything is checked before
-    training starts. ``env_kwargs`` go to `otil.envs.make`. The run
+    ([`otil.data.load_demos`][otil.data.load_demos]'s ``stride``). Everything is checked before
+    training starts. ``env_kwargs`` go to [`otil.envs.make`][otil.envs.make]. The run
     directory gets ``config.json`` (resolved config, otil version, demo
     identity), logs, checkpoints, ``agent.pt`` and ``summary.json`` (with the
     expert's return and the normalised score, `otil.train.scores`). A directory that already holds
     a run is refused unless ``resume`` (a finished run: nothing changes) or
     ``overwrite`` (`otil.train.rundir`); one process at a time writes it. ``seeds``: train those
     seeds (SAC or DDPG from states) in this process as one batched computation, each a run of its own under
-    ``out/seed_<s>`` with its own rewarder (`otil.train.seeds`); ``seed`` is then unused.
+    ``out/seed_<s>`` with its own rewarder ([`otil.train.seeds`][otil.train.seeds]); ``seed`` is then unused.
     ``seed_dirs``: the seeds' run directories instead (a sweep's cells; no ``out/seeds.json``).
-    ``wandb``: log to Weights & Biases too, with these settings (`otil.train.wandb_log`).
-    ``compile_mode``: ``torch.compile`` the backbone's losses (`otil.agents.compiled`; None: eager).
-    ``init_from``: start the agent from this finished run's (`otil.train.warmstart`: ORCA as its authors
+    ``wandb``: log to Weights & Biases too, with these settings ([`otil.train.wandb_log`][otil.train.wandb_log]).
+    ``compile_mode``: ``torch.compile`` the backbone's losses ([`otil.agents.compiled`][otil.agents.compiled]; None: eager).
+    ``init_from``: start the agent from this finished run's ([`otil.train.warmstart`][otil.train.warmstart]: ORCA as its authors
     train it, after TemporalOT); one run at a time.
     """
     if isinstance(demos, DemoSet):
@@ -306,7 +306,7 @@ def imitate_job(
     reward_overrides: dict[str, Any] | None, backbone: str | None, wandb: dict[str, Any] | None = None,
     compile_mode: str | None = None, init_from: str | None = None,
 ) -> Job:
-    """The `otil.train.run.Job` of one ``otil train`` run (see `imitate`), everything checked."""
+    """The [`otil.train.run.Job`][otil.train.run.Job] of one ``otil train`` run (see `imitate`), everything checked."""
     wandb, compile_mode = check_settings(wandb), check_mode(compile_mode)
     if method not in METHODS:
         raise RewarderInputError(f"unknown method {method!r}{did_you_mean(method, METHODS)}; valid: {', '.join(METHODS)}")

@@ -88,7 +88,7 @@ def build(
     schedule; `otil.train.table2`). Discrete actions (Atari): DQN,
     n-step 3, buffer 1M. Returns (env, eval_env, agent, replay, agent name,
     agent config). ``agent_overrides`` sets any field of the backbone's config
-    (e.g. ``{"lr": 3e-4}``); ``env_kwargs`` go to `otil.envs.make` (e.g.
+    (e.g. ``{"lr": 3e-4}``); ``env_kwargs`` go to [`otil.envs.make`][otil.envs.make] (e.g.
     ``{"action_repeat": 8}``).
     """
     check_device(device)
@@ -135,7 +135,7 @@ def build(
 
 @dataclass
 class Job:
-    """One run, built and checked but not started: what `rl` and `otil.train.imitate.imitate`
+    """One run, built and checked but not started: what `rl` and [`otil.train.imitate.imitate`][otil.train.imitate.imitate]
     hand to the loop (one at a time, or K seeds together: `run_seeds`)."""
 
     out: str
@@ -151,9 +151,9 @@ class Job:
     """after training: the summary's extras and agent.pt; returns the summary"""
     reward_fn: Any = None
     wandb: dict[str, Any] | None = None
-    """W&B settings (`otil.train.wandb_log`); None: off"""
+    """W&B settings ([`otil.train.wandb_log`][otil.train.wandb_log]); None: off"""
     compile_mode: str | None = None
-    """``torch.compile`` the agent's losses in this mode (`otil.agents.compiled`); None: eager"""
+    """``torch.compile`` the agent's losses in this mode ([`otil.agents.compiled`][otil.agents.compiled]); None: eager"""
 
 
 def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool | str) -> dict[str, Any]:
@@ -170,7 +170,7 @@ def run_job(job: Job, *, resume: bool, overwrite: bool, progress: bool | str) ->
 
 def run_seeds(jobs: list[Job], *, out: str, command: str, resume: bool, overwrite: bool, progress: bool | str,
               matmul_dtype: str = "float32", group_file: bool = True) -> dict[str, Any]:
-    """Train the runs of K seeds (``OUT/seed_<s>``) in one process, one batched agent (`otil.train.seeds`).
+    """Train the runs of K seeds (``OUT/seed_<s>``) in one process, one batched agent ([`otil.train.seeds`][otil.train.seeds]).
 
     ``group_file``: write ``OUT/seeds.json``, which ``--resume OUT`` reads (a sweep, which keeps its
     cells itself, does not). Returns ``{"seeds", "runs", "summaries", ...}`` with the mean final return
@@ -257,10 +257,10 @@ def rl(
     changes). A directory that already holds a run is refused unless ``resume`` or ``overwrite``
     (`otil.train.rundir`); one process at a time writes it. ``seeds``: train those seeds (SAC
     from states) in this process as one batched computation, each a run of its own under
-    ``out/seed_<s>`` (`otil.train.seeds`; ``matmul_dtype="bfloat16"`` for the hidden layers'
+    ``out/seed_<s>`` ([`otil.train.seeds`][otil.train.seeds]; ``matmul_dtype="bfloat16"`` for the hidden layers'
     products; SAC and DDPG); ``seed`` is then unused. ``wandb``: log to Weights & Biases too, with these settings
-    (`otil.train.wandb_log`: project, group, name, ...; ``{}`` is off). ``compile_mode``: ``torch.compile``
-    the backbone's losses (``"default"``, or ``"reduce-overhead"`` for CUDA graphs; `otil.agents.compiled`).
+    ([`otil.train.wandb_log`][otil.train.wandb_log]: project, group, name, ...; ``{}`` is off). ``compile_mode``: ``torch.compile``
+    the backbone's losses (``"default"``, or ``"reduce-overhead"`` for CUDA graphs; [`otil.agents.compiled`][otil.agents.compiled]).
     """
     kw = dict(env_id=env_id, obs=obs, frames=frames, hidden_dim=hidden_dim, seed_frames=seed_frames,
               eval_every=eval_every, eval_episodes=eval_episodes, device=device, checkpoint_every=checkpoint_every,

@@ -1,7 +1,7 @@
 """K seeds of one run in one process (issue 24): ``otil rl --seeds 0-9``, ``otil train --seeds 0-9``.
 
 Algorithm 1 for K seeds at once, each with its own environments, replay buffer and rewarder, and
-one `otil.agents.batched.BatchedSAC` (or ``BatchedDDPG``) that acts and updates for all K as one batched
+one [`otil.agents.batched.BatchedSAC`][otil.agents.batched.BatchedSAC] (or ``BatchedDDPG``) that acts and updates for all K as one batched
 computation (small networks are bound by per-call overhead, so K seeds cost far less than K runs;
 ``docs/benchmarks.md``, the seeds table).
 
@@ -79,7 +79,7 @@ def read_group(out: str) -> dict[str, Any] | None:
 def evaluate_seeds(envs: list[Any], agent: Any, episodes: int, step: int) -> list[float]:
     """Mean true return per seed of the deterministic policies, the K environments stepped together.
 
-    Each environment runs its own ``episodes`` episodes exactly as `otil.train.loop.evaluate`
+    Each environment runs its own ``episodes`` episodes exactly as [`otil.train.loop.evaluate`][otil.train.loop.evaluate]
     would (a reset, then steps to the episode's end); one whose episode ended waits for the others.
     """
     k = len(envs)
@@ -102,9 +102,9 @@ def train_seeds(*, runs: list[SeedRun], agent: Any, config: LoopConfig, progress
                 on_resume: Callable[[], None] | None = None) -> list[dict[str, Any]]:
     """Algorithm 1 for every seed of ``runs`` at once, with one batched ``agent``; a summary per seed.
 
-    ``agent`` is a `otil.agents.batched.BatchedSAC` or ``BatchedDDPG`` over the seeds in order. ``config`` is the
+    ``agent`` is a [`otil.agents.batched.BatchedSAC`][otil.agents.batched.BatchedSAC] or ``BatchedDDPG`` over the seeds in order. ``config`` is the
     shared budget and intervals (``config.seed`` is unused: each run has its own). Checkpoints, SIGINT /
-    SIGTERM, ``resume`` and ``on_resume`` behave per seed as `otil.train.loop.train` does.
+    SIGTERM, ``resume`` and ``on_resume`` behave per seed as [`otil.train.loop.train`][otil.train.loop.train] does.
     """
     if config.video:
         raise ValueError("--video is not written with --seeds; write videos of a finished seed with otil eval --video")
