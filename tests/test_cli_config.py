@@ -6,7 +6,7 @@ import os
 import pytest
 
 from otil.cli import main
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"
 TINY = ["--frames", "1000", "--eval-every", "500", "--eval-episodes", "1", "--no-progress"]

@@ -8,7 +8,7 @@ import pytest
 from otil.cli import main
 from otil.data import load_demos, save_demos
 from otil.data.demos import DemoError
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"
 

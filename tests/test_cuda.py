@@ -14,7 +14,7 @@ from otil import ot
 from otil.data import load_demos
 from otil.rewards import PRESETS, make_rewarder
 from otil.train.imitate import METHODS, imitate
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 

@@ -39,3 +39,18 @@ def test_a_rewarders_repr_shows_its_resolved_config_and_demos():
                    "aggregate='concat'"):
         assert choice in text
     assert "cost='cosine'" in repr(otil.make_rewarder("otil", demos, cost="cosine"))
+
+
+def test_the_layers_import_downwards_only():
+    # envs, agents, rewards and train sit below experiments (sweeps, reports), which sit below the quickstart
+    # and the CLI; a finished run is loaded by one module (otil.train.saved), which run.py does not import
+    import subprocess
+    import sys
+
+    code = ("import sys, pkgutil, importlib, otil.train, otil.envs, otil.rewards, otil.agents\n"
+            "for m in pkgutil.iter_modules(otil.train.__path__): importlib.import_module('otil.train.' + m.name)\n"
+            "print(sorted(k for k in sys.modules if k.startswith(('otil.experiments', 'otil.quickstart', 'otil.cli'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
+    code = "import sys, otil.train.run, otil.train.policy; print('otil.train.saved' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"

@@ -14,7 +14,7 @@ def test_a_non_editable_install_ships_the_quickstart_demos_and_the_license(tmp_p
     assert (target / "otil" / "shipped" / "cartpole_swingup.npz").is_file()
     (info,) = [p for p in os.listdir(target) if p.startswith("otil-") and p.endswith(".dist-info")]
     assert (target / info / "licenses" / "LICENSE").is_file()
-    probe = ("from otil.train.quickstart import SHIPPED_DEMOS; from otil.data import load_demos; "
+    probe = ("from otil.data.shipped import SHIPPED_DEMOS; from otil.data import load_demos; "
              "print(SHIPPED_DEMOS, len(load_demos(SHIPPED_DEMOS)))")
     out = subprocess.run([sys.executable, "-c", probe], env={**os.environ, "PYTHONPATH": str(target)}, cwd=tmp_path,
                          capture_output=True, text=True, check=True, timeout=120).stdout.split()

@@ -348,7 +348,7 @@ def _print_result(summary: dict, out: str) -> None:
 
 
 def _quickstart(args: argparse.Namespace) -> int:
-    from otil.train.quickstart import quickstart
+    from otil.quickstart import quickstart
 
     res = quickstart(out=args.out, frames=args.frames, seed=args.seed, progress=_run_progress(args),
                      overwrite=args.overwrite)
@@ -361,7 +361,7 @@ def _quickstart(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from otil.train.run import evaluate_run
+    from otil.train.saved import evaluate_run
 
     res = evaluate_run(args.run, episodes=args.episodes, seed=args.seed, video=args.video, device=args.device)
     line = f"{res['env_id']}: true return {res['mean_return']:.1f} ± {res['std_return']:.1f} over {res['episodes']} episodes"
@@ -517,7 +517,7 @@ def _import(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     if args.format == "policy":
-        from otil.train.policy import export_policy
+        from otil.train.saved import export_policy
 
         if not (args.run and args.out):
             raise UsageError("--run RUN and --out DIR are required")

@@ -14,7 +14,7 @@ from otil.cli import main
 from otil.data import load_demos
 from otil.data.demos import DemoError
 from otil.data.importers import import_imitation, import_minari, import_rot
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"
 

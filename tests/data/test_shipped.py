@@ -61,7 +61,8 @@ def test_shipped_finger_demos_are_states_of_their_expert():
                                              ("cheetah_run", CHEETAH_MIN), ("finger_spin", FINGER_MIN)])
 def test_shipped_experts_reach_their_level(task, least):
     from otil.envs import make
-    from otil.train.run import load_agent, run_env_kwargs
+    from otil.train.run import run_env_kwargs
+    from otil.train.saved import load_agent
 
     agent, cfg = load_agent(os.path.join(ROOT, "experts", task))
     env = make(cfg["args"]["env_id"], seed=123, **run_env_kwargs(cfg["args"]))
@@ -103,7 +104,7 @@ def test_shipped_freeway_expert_is_a_policy_only_dqn_that_crosses_the_road():
     made on demand (``otil demos --expert data/experts/Freeway``). It scores what always pressing UP does (23 on
     this episode) and no more: the floor is that policy's return on the same episode."""
     from otil.train import checkpoint as ckpt
-    from otil.train.run import load_run
+    from otil.train.saved import load_run
 
     path = os.path.join(ROOT, "experts", "Freeway")
     state = ckpt.load(os.path.join(path, "agent.pt"))

@@ -18,6 +18,10 @@ def test_every_dmc_task_is_registered_and_the_list_is_dm_controls():
     assert register_envs() == ids  # registering twice changes nothing
     assert {gym_id(f"dmc:{t}") for t in DMC_TASKS} <= set(gym.registry)
     assert "otil/atari-Pong-v0" in gym.registry and "Pong" in atari_games()
+    from otil.experiments.suites import SUITES
+
+    suite_games = {t.split(":", 1)[1] for s in SUITES.values() for t in s.tasks if t.startswith("atari:")}
+    assert set(atari_games()) == suite_games  # registered: every game of the suites
 
 
 def test_gym_make_builds_the_same_environment_as_make_with_its_keyword_arguments():

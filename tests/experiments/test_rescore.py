@@ -12,7 +12,7 @@ from otil.data.replay import ReplayBuffer
 from otil.experiments import sweep as sw
 from otil.experiments.rescore import RescoreError, Variant, parse_variant, replay_episodes, rescore
 from otil.train.imitate import imitate
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 
 def test_replay_episodes_are_the_intact_last_episodes_in_order():

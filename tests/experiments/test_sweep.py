@@ -14,7 +14,7 @@ from otil.cli import main
 from otil.experiments import sweep as sw
 from otil.experiments.report import report_sweep
 from otil.experiments.suites import SUITES, suite_cells
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 ENV = "dmc:cartpole_swingup"
 TINY = dict(eval_every=1000, eval_episodes=1, checkpoint_every=1000,

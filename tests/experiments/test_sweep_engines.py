@@ -13,7 +13,7 @@ import pytest
 
 from otil.experiments import sweep as sw
 from otil.experiments.report import report_sweep
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 from tests.experiments.test_sweep import ENV, TINY, states
 
 

@@ -14,9 +14,10 @@ from otil.data.demos import DemoError
 from otil.rewards import RewarderInputError
 from otil.rewards.adversarial import DACRewarder
 from otil.train.imitate import METHODS, imitate, resume_imitate
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 from otil.train.expert import make_demos
-from otil.train.run import evaluate_run, rl
+from otil.train.run import rl
+from otil.train.saved import evaluate_run
 
 ENV = "dmc:cartpole_swingup"
 FAST = dict(env_id=ENV, demos=SHIPPED_DEMOS, frames=2000, eval_every=1000, eval_episodes=1, progress=False,

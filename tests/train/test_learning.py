@@ -24,7 +24,7 @@ import pytest
 import torch
 
 from otil.train.imitate import imitate
-from otil.train.quickstart import QUICKSTART_ACTION_REPEAT, QUICKSTART_AGENT, SHIPPED_DEMOS
+from otil.quickstart import QUICKSTART_ACTION_REPEAT, QUICKSTART_AGENT, SHIPPED_DEMOS
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]
 

@@ -114,7 +114,7 @@ def test_a_pixel_runs_target_encoder_is_the_agents_encoder_of_the_last_sync(tmp_
     weights are the trained encoder's, not the initial copy's. About 2-3 minutes on one core."""
     from otil.train import checkpoint as ckpt
     from otil.train.imitate import imitate
-    from otil.train.quickstart import SHIPPED_DEMOS
+    from otil.data.shipped import SHIPPED_DEMOS
 
     imitate(env_id="dmc:cartpole_swingup", demos=SHIPPED_DEMOS, out=str(tmp_path), obs="pixels", frames=4000,
             eval_every=100_000, eval_episodes=1, progress=False, action_repeat=8,
@@ -140,7 +140,7 @@ def test_a_cpu_sized_pixel_run_at_a_smaller_frame_and_encoder_end_to_end(tmp_pat
     from otil.data.demos import DemoError
     from otil.envs import make
     from otil.train.imitate import check_demos
-    from otil.train.run import load_run
+    from otil.train.saved import load_run
 
     expert, demos, run = (str(tmp_path / n) for n in ("expert", "d.npz", "run"))
     tiny = ["--eval-episodes", "1", "--no-progress", "--action-repeat", "8"]  # 125-step episodes: few frames to render

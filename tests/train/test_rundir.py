@@ -13,7 +13,8 @@ import torch
 from otil.cli import main
 from otil.train import checkpoint as ckpt
 from otil.train.rundir import RunDirError
-from otil.train.run import evaluate_run, load_run, resume_rl, rl
+from otil.train.run import resume_rl, rl
+from otil.train.saved import evaluate_run, load_run
 
 KW = dict(env_id="dmc:cartpole_swingup", frames=2000, hidden_dim=32, seed_frames=1000, eval_every=1000,
           eval_episodes=1, checkpoint_every=1000, progress=False)

@@ -125,7 +125,7 @@ def test_bad_wandb_settings_and_groups_of_seeds_are_refused(tmp_path):
 
 def test_a_sweep_logs_each_cell_as_a_wandb_run_named_by_its_id(tmp_path):
     from otil.experiments import sweep as sw
-    from otil.train.quickstart import SHIPPED_DEMOS
+    from otil.data.shipped import SHIPPED_DEMOS
 
     out = str(tmp_path / "fig")
     sw.sweep(out, grid=["env=dmc:cartpole_swingup", "seed=0"], frames=1000, demos=SHIPPED_DEMOS, progress=False,

@@ -47,11 +47,14 @@ def _entry(env_id: str, **kw: Any) -> gym.Env:
     return make(env_id, **kw)
 
 
+#: the Atari games of otil's suites (Figure 6; `otil.experiments.suites`, which tests/envs checks against),
+#: kept here so that the environments do not import the experiments above them
+ATARI_GAMES = ("Breakout", "Pong")
+
+
 def atari_games() -> list[str]:
     """The Atari games of otil's suites (Figure 6)."""
-    from otil.experiments.suites import SUITES
-
-    return sorted({t.split(":", 1)[1] for s in SUITES.values() for t in s.tasks if t.startswith("atari:")})
+    return list(ATARI_GAMES)
 
 
 def register_envs() -> list[str]:

@@ -16,7 +16,8 @@ import numpy as np
 
 from otil.data.demos import DemoError, check_new_demo_file
 from otil.envs import check_frame_size, make
-from otil.train.run import load_run, resume_rl, rl, run_args, run_env_kwargs
+from otil.train.run import resume_rl, rl, run_args, run_env_kwargs
+from otil.train.saved import load_run
 from otil.train.scores import random_baseline
 
 #: ``rl`` arguments that may change between two calls of `expert` on one directory (the rest define the run)

@@ -6,23 +6,20 @@ Q-network, its target and Adam's two moments (4 copies of the weights: 27 MB
 for the Nature network on Atari). Rolling demos out (``otil demos``) and
 scoring (``otil eval``) use only the modules an agent names in its ``POLICY``
 (SAC: the actor; DDPG / DrQ-v2: encoder and actor; DQN: the Q-network) and its
-RNG (DQN's evaluation epsilon). `export_policy` writes a run directory
+RNG (DQN's evaluation epsilon). `otil.train.saved.export_policy` writes a run directory
 holding exactly those, in float32 as trained, so the exported expert acts
 identically (same actions, same demos) at a fraction of the size.
 
 A policy-only ``agent.pt`` is marked ``policy_only`` and cannot continue
 training: the critic, targets and optimisers are not in it, and it has no
-checkpoint (replay) either. ``load_run`` reads both kinds.
+checkpoint (replay) either. `otil.train.saved.load_run` reads both kinds.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
 from typing import Any
 
 from otil.train import checkpoint as ckpt
-from otil.train.rundir import RunDirError, existing_run_files
 
 AGENT = "agent.pt"
 #: what an exported expert directory holds besides its agent.pt: settings, curve, summary
@@ -54,33 +51,3 @@ def load_agent_state(agent: Any, state: dict[str, Any]) -> None:
     for k in agent.POLICY:
         getattr(agent, k).load_state_dict(state[k])
     agent.rng.bit_generator.state = state["rng"]
-
-
-def export_policy(run: str, out: str, *, overwrite: bool = False) -> dict[str, Any]:
-    """Write ``out``: ``run``'s config, evaluation curve and summary, and a policy-only ``agent.pt``.
-
-    ``run`` is a finished ``otil rl`` or ``otil train`` run (or an exported one). ``out`` may not hold
-    a run unless ``overwrite`` (then its run files are replaced); it may not be ``run`` itself.
-    Returns the sizes of the agent file before and after, in bytes.
-    """
-    from otil.train.run import load_run
-
-    if os.path.abspath(out) == os.path.abspath(run):
-        raise RunDirError(f"--out {out} is the run itself: export to another directory")
-    agent, _, _ = load_run(run)  # a finished run, with an agent of the kind its config names
-    state = ckpt.load(os.path.join(run, AGENT))
-    policy = state if state.get("policy_only") else policy_state(agent, state)
-    found = existing_run_files(out)
-    if found and not overwrite:
-        raise RunDirError(f"{out} already holds a run ({', '.join(found)}); pick another --out or replace it "
-                          "with --overwrite")
-    os.makedirs(out, exist_ok=True)
-    for name in found:
-        path = os.path.join(out, name)
-        shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
-    for name in COPIED:
-        if os.path.exists(os.path.join(run, name)):
-            shutil.copy2(os.path.join(run, name), os.path.join(out, name))
-    ckpt.save_atomic(policy, os.path.join(out, AGENT))
-    return {"run": run, "out": out, "bytes_before": os.path.getsize(os.path.join(run, AGENT)),
-            "bytes_after": os.path.getsize(os.path.join(out, AGENT))}

@@ -23,11 +23,9 @@ from otil.envs import make
 from otil.train import checkpoint as ckpt
 from otil.train import table2
 from otil.train.loop import LoopConfig, train
-from otil.train.policy import load_agent_state
 from otil.train.provenance import provenance
 from otil.train.wandb_log import check_settings, wandb_run
 from otil.train.rundir import RunDirError, claim, prepare_new, write_json
-from otil.train.scores import normalized_score
 
 
 def _agent_config(cls: type, overrides: dict[str, Any]) -> Any:
@@ -453,52 +451,3 @@ def run_env_kwargs(args: dict[str, Any]) -> dict[str, Any]:
     return kw
 
 
-def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, Any, dict[str, Any]]:
-    """(agent, evaluation environment, config) of a finished ``otil rl`` or ``otil train`` run."""
-    for name in ("config.json", "agent.pt"):
-        if not os.path.exists(os.path.join(run_dir, name)):
-            raise FileNotFoundError(f"{run_dir} has no {name}: not a finished otil run "
-                                    "(an interrupted one continues with --resume)")
-    with open(os.path.join(run_dir, "config.json")) as f:
-        cfg = json.load(f)
-    args = cfg["args"]
-    _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
-                                   seed=seed, device=device, agent_overrides=cfg["agent_config"],
-                                   env_kwargs=run_env_kwargs(args), backbone=cfg.get("agent"))
-    path = os.path.join(run_dir, "agent.pt")
-    with ckpt.readable(path):
-        load_agent_state(agent, ckpt.load(path, map_location=device))  # full or policy-only
-    return agent, env, cfg
-
-
-def load_agent(run_dir: str, *, device: str = "cpu") -> tuple[SAC | DrQv2, dict[str, Any]]:
-    """The trained state-based agent (SAC or DDPG) of an ``otil rl`` run: the experts demos are rolled out from."""
-    agent, _, cfg = load_run(run_dir, device=device)
-    if cfg.get("agent") not in BACKBONES["states"]:
-        raise ValueError(f"{run_dir}: demos are rolled out from state-based experts "
-                         f"({' or '.join(BACKBONES['states'])}), this run used {cfg.get('agent')}")
-    return agent, cfg
-
-
-def evaluate_run(run_dir: str, *, episodes: int = 10, seed: int = 20_000, video: str | None = None,
-                 device: str = "cpu") -> dict[str, Any]:
-    """Score a saved agent on the true return (deterministic policy), optionally writing an mp4 of episode 1."""
-    from otil.train.loop import evaluate
-    from otil.train.video import check_video_path
-
-    if episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {episodes}")
-    if video is not None:
-        check_video_path(video, run_dir=run_dir)
-    agent, env, cfg = load_run(run_dir, device=device, seed=seed)
-    env.reset(seed=seed)
-    returns = []
-    for i in range(episodes):
-        returns.append(evaluate(env, agent, 1, 10**9, video=video if i == 0 else None))
-    out = {"run": run_dir, "env_id": cfg["args"]["env_id"], "episodes": episodes, "returns": returns,
-           "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)), "video": video}
-    demos = cfg.get("demos") or {}
-    if demos.get("mean_return") is not None:
-        out["expert_return"], out["random_return"] = demos["mean_return"], demos.get("random_return")
-        out["normalized_return"] = normalized_score(out["mean_return"], demos["mean_return"], demos.get("random_return"))
-    return out

@@ -5,7 +5,7 @@ import json
 import os
 
 from otil.cli import main
-from otil.train.quickstart import SHIPPED_DEMOS
+from otil.data.shipped import SHIPPED_DEMOS
 
 
 def test_quickstart_reduced_runs_and_reports(tmp_path, capsys):

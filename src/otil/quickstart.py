@@ -1,6 +1,7 @@
 """The main job: ``otil quickstart`` imitates the shipped demonstrations on a 2-core CPU.
 
-It is ``otil train --method otil`` on ``dmc:cartpole_swingup`` from states with
+It composes training (`otil.train`) and reporting (`otil.experiments`), so it lives above both. It is
+``otil train --method otil`` on ``dmc:cartpole_swingup`` from states with
 the 10 shipped demos, observations only, and a CPU-sized backbone:
 
 - SAC with hidden width 256 (the paper's 1024 is for GPUs),
@@ -21,6 +22,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from otil.data.shipped import SHIPPED_DEMOS
 from otil.experiments.plots import plot_curves
 from otil.experiments.runs import find_runs
 from otil.train.checkpoint import CHECKPOINT
@@ -30,10 +32,8 @@ QUICKSTART_ENV = "dmc:cartpole_swingup"
 QUICKSTART_FRAMES = 100_000
 QUICKSTART_ACTION_REPEAT = 8
 QUICKSTART_AGENT: dict[str, Any] = {"hidden_dim": 256, "lr": 1e-3, "seed_frames": 4000}
-#: the quickstart's demos ship inside the package (data/demos/cartpole_swingup.npz links here), so a
-#: non-editable install (pip install .) has them too
-SHIPPED_DEMOS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "shipped",
-                             "cartpole_swingup.npz")
+__all__ = ["QUICKSTART_ACTION_REPEAT", "QUICKSTART_AGENT", "QUICKSTART_ENV", "QUICKSTART_FRAMES", "SHIPPED_DEMOS",
+           "quickstart"]
 
 
 def _check_is_quickstart(out: str) -> None:
