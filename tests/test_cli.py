@@ -51,6 +51,16 @@ def test_every_commands_help_wraps_its_prose_and_keeps_its_examples(monkeypatch,
     assert "  otil expert --env dmc:walker_walk --backbone ddpg" in sub.choices["expert"].format_help()
 
 
+def test_the_cli_page_fits_its_width(monkeypatch):
+    # docs/cli.md shows every --help at 100 columns (docs/hooks.py): no line of it may be wider, examples included
+    from otil.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "100")
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    wide = [(name, ln) for name, p in sub.choices.items() for ln in p.format_help().splitlines() if len(ln) > 100]
+    assert not wide, wide
+
+
 def test_every_command_ends_its_help_with_examples_that_parse():
     import shlex
 

@@ -70,7 +70,8 @@ def _add_expert(sub: Any) -> None:
         "best seed's deterministic policy is rolled out into N demos in the same call.",
         epilog="example (the shipped walker_walk expert: DDPG, the fastest state backbone on this task):\n"
                "  otil expert --env dmc:walker_walk --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \\\n"
-               "      --frames 300000 --seeds 0-2 --out experts/walker_walk --demos 10 --demos-out data/demos/walker_walk.npz",
+               "      --frames 300000 --seeds 0-2 --out experts/walker_walk --demos 10 \\\n"
+               "      --demos-out data/demos/walker_walk.npz",
         formatter_class=_Help)
     ex.add_argument("--env", required=True, help="environment id, e.g. dmc:cartpole_swingup")
     ex.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 0,2,5 (default 0-9, as the paper)")
@@ -119,9 +120,9 @@ def _add_train(sub: Any) -> None:
         "  otil train ... --cost euclidean                 # Figure 7's ablation\n"
         "  otil train ... --obs pixels --hidden-dim 256    # DrQ-v2 from pixels (CPU-sized)\n"
         "  otil train --resume runs/otil                   # continue after a stop\n"
-        "  otil train ... --method orca --init-from runs/tot   # ORCA as its authors train it, after TemporalOT\n"
+        "  otil train ... --method orca --init-from runs/tot   # ORCA as its authors train it\n"
         "  otil train ... --seeds 0-9 --out runs/otil10    # 10 seeds in one process, runs/otil10/seed_<s>\n"
-        "  otil train --config runs/otil/config.json --seed 1 --out runs/otil_s1   # the same run, another seed")
+        "  otil train --config runs/otil/config.json --seed 1 --out runs/otil_s1   # another seed")
     tr.add_argument("--env", help="environment id, e.g. dmc:cartpole_swingup")
     tr.add_argument("--demos", help="demonstration set (.npz from 'otil demos')")
     tr.add_argument("--method", default="otil", help="otil (default), pwil, sil, gwil, gdtw (the paper), dac, or "
@@ -216,8 +217,10 @@ def _add_rescore(sub: Any) -> None:
         "      --variant euclid=otil,cost=euclidean,preprocessor=expert_standardize,eps=0.1 --variant pwil \\\n"
         "      --plot rescore.png\n"
         "  otil rescore --run runs/cartpole_pixels_rl --demos cartpole_64.npz --frames 0:40000 \\\n"
-        "      --variant random=otil,preprocessor=random_encoder --variant otil --variant tcn=otil,preprocessor=tcn_encoder\n"
-        "      (pixels: a random encoder, the run's checkpointed agent encoder, one trained on the demos' frames)")
+        "      --variant random=otil,preprocessor=random_encoder --variant otil \\\n"
+        "      --variant tcn=otil,preprocessor=tcn_encoder\n"
+        "      (pixels: a random encoder, the run's checkpointed agent encoder, one trained on the\n"
+        "      demos' frames)")
     rs.add_argument("--run", required=True, help="run directory of 'otil train' or 'otil rl' on DMC states or pixels, with its "
                     "checkpoint.pt")
     rs.add_argument("--demos", help="demonstration set to score against (default: the run's own; needed for an "
@@ -272,12 +275,15 @@ def _add_sweep(sub: Any) -> None:
         "(Fig. 5), atari (Fig. 6), cost (Fig. 7), preprocessing (Fig. 8), pixel-encoding (Fig. 9), solver "
         "(Fig. 10), top-k (Fig. 11), squashing (Fig. 12).",
         epilog="examples:\n"
-        "  otil sweep --out sweeps/main --grid method=otil,pwil,dac seed=0-9 env=dmc:cartpole_swingup,dmc:walker_walk\n"
+        "  otil sweep --out sweeps/main --grid method=otil,pwil,dac seed=0-9 \\\n"
+        "      env=dmc:cartpole_swingup,dmc:walker_walk\n"
         "  otil sweep --out sweeps/fig7 --suite cost --tasks dmc:cartpole_swingup --seeds 3 --frames 100000\n"
-        "  otil sweep --out sweeps/fig4 --suite states --engine ray --address auto --gpus-per-run 0.25 --device cuda\n"
+        "  otil sweep --out sweeps/fig4 --suite states --engine ray --address auto --gpus-per-run 0.25 \\\n"
+        "      --device cuda\n"
         "  otil sweep --resume sweeps/fig7 && otil report sweeps/fig7\n"
         "grid keys: env, obs, method, seed, frames, demos, action_repeat, eval_every, any rewarder override\n"
-        "  (cost, top_k, squash, ...), hidden_dim, lr, batch_size, seed_frames, agent.NAME; values V1,V2 or A-B.")
+        "  (cost, top_k, squash, ...), hidden_dim, lr, batch_size, seed_frames, agent.NAME;\n"
+        "  values V1,V2 or A-B.")
     sw.add_argument("--out", help="sweep directory")
     sw.add_argument("--resume", metavar="SWEEP_DIR", help="run every unfinished cell of this sweep")
     sw.add_argument("--grid", nargs="+", metavar="KEY=V1,V2", help="the grid (with --suite: multiplies each suite cell)")
@@ -386,11 +392,12 @@ def _add_presets(sub: Any) -> None:
 #: an example per command without one of its own (``--help`` ends with it)
 EXAMPLES = {
     "rewards-demo": "  otil rewards-demo --preset otil --preset pwil   # two presets on the toy task",
-    "rl": "  otil rl --env dmc:walker_walk --backbone ddpg --hidden-dim 256 --lr 3e-4 --frames 300000 --out runs/walker\n"
+    "rl": "  otil rl --env dmc:walker_walk --backbone ddpg --hidden-dim 256 --lr 3e-4 --frames 300000 \\\n"
+             "      --out runs/walker\n"
           "  otil rl --resume runs/walker --frames 500000      # train further from the last checkpoint\n"
           "  otil rl --env dmc:cartpole_swingup --seeds 0-9 --out runs/cartpole10   # 10 seeds in one process",
     "demos": "  otil demos --expert data/experts/walker_walk --num 10 --out walker.npz\n"
-             "  otil demos --expert data/experts/cartpole_swingup --pixels --out cartpole_pixels.npz   # with frames",
+             "  otil demos --expert data/experts/cartpole_swingup --pixels --out cartpole_pixels.npz",
     "quickstart": "  otil quickstart                                  # about 3 minutes on 2 CPU cores\n"
                   "  otil quickstart --frames 30000 --out runs/qs --overwrite",
     "eval": "  otil eval --run runs/otil --episodes 10 --video runs/otil/episode.mp4",
