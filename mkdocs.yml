@@ -38,6 +38,8 @@ nav:
       - otil.agents: api/agents.md
       - otil.experiments: api/experiments.md
       - otil.integrations: api/integrations.md
+extra_css:
+  - stylesheets/extra.css
 extra_javascript:
   - javascripts/mathjax.js
   - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js

@@ -144,24 +144,28 @@ def cells() -> dict[str, list[Cell]]:
 
 
 def table(setting: str, group: list[Cell]) -> str:
-    """The markdown table of one setting."""
-    lines = ["| task, budget, backbone | R_random, R_demos | method | seeds | final return | score "
-             "| true reward's score (seeds) | published score at these frames (return) |",
-             "|---|---|---|---:|---:|---:|---:|---:|"]
+    """The markdown table of one setting, and under it what each row group ran and normalised with."""
+    lines = ["| run | method | seeds | return | score | true reward | published |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    notes: list[str] = []
     sources: list[str] = []
-    for cell in group:
+    for n, cell in enumerate(group, 1):
         rl = cell.runs.get("rl")
         base = f"{score(mean(rl), cell):.2f} ({len(rl)})" if rl else "-"
         pub = published(setting, cell.task, cell.frames)
         if pub and f"{cell.task}: {pub[1]}" not in sources:
             sources.append(f"{cell.task}: {pub[1]}")
         pub_s = f"{score(pub[0], cell):.2f} ({pub[0]:.0f})" if pub else "-"
-        methods = [m for m in cell.runs if m != "rl"]
-        methods.sort(key=lambda m: -mean(cell.runs[m]))
+        methods = sorted((m for m in cell.runs if m != "rl"), key=lambda m: -mean(cell.runs[m]))
         for m in methods:
             rets = cell.runs[m]
-            lines.append(f"| {cell.label} | {random_return(cell.task, cell.repeat):.1f}, {cell.demos_return:.1f} | {m} "
-                         f"| {len(rets)} | {mean(rets):.1f} | **{score(mean(rets), cell):.2f}** | {base} | {pub_s} |")
+            lines.append(f"| {cell.task} ({n}) | {m} | {len(rets)} | {mean(rets):.1f} | **{score(mean(rets), cell):.2f}** "
+                         f"| {base} | {pub_s} |")
+        notes.append(f"- ({n}) {cell.label}; R_random {random_return(cell.task, cell.repeat):.1f}, "
+                     f"R_demos {cell.demos_return:.1f}.")
+    lines += ["", *notes, "",
+              "True reward: its score on the same backbone and budget (its seeds in brackets); published: the score of "
+              "the published return (in brackets) at the same frames."]
     if sources:
         lines += ["", "Published figures: " + "; ".join(sources) + "."]
     return "\n".join(lines)

@@ -1,8 +1,10 @@
 """The OT reward framework of Section 3 (Figure 1, Table 1) and its presets.
 
-    rewarder = make_rewarder("otil", demos)          # demos: list of (T_i, d)
-    rewards = rewarder(agent_obs)                    # (T,) float32
-    rewarder.last_info                               # chosen demos, costs, solver diagnostics
+```python
+rewarder = make_rewarder("otil", demos)          # demos: list of (T_i, d)
+rewards = rewarder(agent_obs)                    # (T,) float32
+rewarder.last_info                               # chosen demos, costs, solver diagnostics
+```
 """
 
 from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
