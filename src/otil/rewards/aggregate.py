@@ -6,6 +6,9 @@ objective each solve reached: <C, P*> or the GW/GDTW energy).
 - ``mean``: Eq. (7), r_t = (1/N) sum_n R_nt (SIL).
 - ``argmax``: the rewards of the closest demo (smallest OT cost).
 - ``topk``: Eq. (12), the mean over the K closest demos (OTIL).
+- ``topk_reward``: the mean over the K demos whose squashed rewards sum highest (OTR's ``aggregate_top_k``,
+  which ranks by the episode's reward, not by the OT cost; with the exp squashing the two orders can
+  differ, as exp(-c) rewards a demo matched closely on some steps over one matched evenly).
 - ``concat``: PWIL's choice; it acts *before* solving (the demos are
   concatenated and subsampled into one expert trajectory, see
   `concat_demos`), so here N = 1 and it is the identity.
@@ -17,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-AGGREGATES = ("mean", "argmax", "topk", "concat")
+AGGREGATES = ("mean", "argmax", "topk", "topk_reward", "concat")
 
 
 def aggregate(R: Tensor, costs: Tensor, *, kind: str, top_k: int) -> tuple[Tensor, list[int]]:
@@ -26,8 +29,9 @@ def aggregate(R: Tensor, costs: Tensor, *, kind: str, top_k: int) -> tuple[Tenso
     if kind in ("mean", "concat"):
         return R.mean(0), list(range(N))
     k = 1 if kind == "argmax" else top_k
+    key = -R.sum(-1) if kind == "topk_reward" else costs  # highest reward first, or lowest cost
     # stable sort: ties go to the earlier demo
-    order = torch.sort(costs, stable=True).indices[:k]
+    order = torch.sort(key, stable=True).indices[:k]
     return R[order].mean(0), [int(i) for i in order]
 
 

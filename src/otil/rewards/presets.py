@@ -62,7 +62,11 @@ from otil.suggest import did_you_mean
 
 #: the paper's five presets, then newer work (module doc)
 PAPER_PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
-PRESETS = (*PAPER_PRESETS, "temporal_ot", "orca", "min_distance", "segment_matching")
+PRESETS = (*PAPER_PRESETS, "temporal_ot", "orca", "min_distance", "segment_matching", "otr")
+
+#: OTR's Sinkhorn (Luo et al. 2023, their rewarder.py: ott's sinkhorn, epsilon 0.01, max_iterations 100,
+#: threshold 1e-9) and squashing (configs/otr_iql_mujoco.py: exponential, alpha 5, beta 5)
+OTR_ITERS = 100
 
 #: ROT's target-encoder sync period (agent steps), the default of OTIL from DMC pixels
 ROT_SYNC_STEPS = 10_000
@@ -145,6 +149,16 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
         else:
             out.update(solver="nearest", mask="band", mask_width=10)
         return out
+    if preset == "otr":
+        # OTR as its authors label D4RL: raw observations, the cosine cost, plain log-domain Sinkhorn for
+        # 100 iterations at eps 0.01 (ott's lse-mode iteration, which ends on a row update: every agent step
+        # carries its 1/T), exp(-beta T / d c) squashing, the demo whose rewards sum highest
+        out = {**common, "preprocessor": "target_encoder" if pixels else "identity", "cost": "cosine",
+               "solver": "sinkhorn_log", "eps": 0.01, "max_iter": OTR_ITERS, "tol": 1e-9, "squash": "exp_atom",
+               "scale": 5.0, "beta": 5.0, "aggregate": "topk_reward", "top_k": 1}
+        if pixels and setting != "atari":
+            out.update(embedding="trunk", sync_steps=ROT_SYNC_STEPS)
+        return out
     if preset == "otil":
         out = {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize",
                "cost": "cosine", "solver": "sinkhorn", "aggregate": "topk", "top_k": 1 if pixels else 3}
@@ -204,8 +218,9 @@ def resolve_config(preset: str, *, pixels: bool, setting: str | None = None,
     _check_combination(resolved, overrides)
     if resolved["eps_mode"] == "relative" and resolved["solver"] != "sinkhorn":
         raise RewarderInputError(f"eps_mode='relative' applies to solver='sinkhorn', not {resolved['solver']!r}")
-    if "top_k" in overrides and resolved["aggregate"] != "topk":
-        raise RewarderInputError(f"top_k only applies to aggregate='topk', but aggregate is {resolved['aggregate']!r}")
+    if "top_k" in overrides and resolved["aggregate"] not in ("topk", "topk_reward"):
+        raise RewarderInputError(f"top_k only applies to aggregate='topk' or 'topk_reward', but aggregate is "
+                                 f"{resolved['aggregate']!r}")
     if resolved["solver"] in GROMOV_SOLVERS and resolved["aggregate"] == "concat":
         raise RewarderInputError("aggregate='concat' mixes demos into one measure; use mean, argmax or topk with Gromov solvers")
     return resolved
@@ -273,7 +288,7 @@ def make_rewarder(
             setting = "atari"
     resolved = resolve_config(preset, pixels=arrays[0].ndim == 4, setting=setting, overrides=overrides)
     n_demos = min(len(arrays), resolved["num_demos"] or len(arrays))
-    if resolved["aggregate"] == "topk" and resolved["top_k"] > n_demos:  # top-3 of 2 demos: the top 2
+    if resolved["aggregate"] in ("topk", "topk_reward") and resolved["top_k"] > n_demos:  # top-3 of 2: the top 2
         import warnings
 
         given = "top_k" in overrides

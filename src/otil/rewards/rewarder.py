@@ -80,7 +80,7 @@ class Rewarder:
         if config.num_demos is not None:
             arrays = arrays[: config.num_demos]
         self.obs_shape: tuple[int, ...] = tuple(arrays[0].shape[1:])
-        if config.aggregate == "topk" and not 1 <= config.top_k <= len(arrays):
+        if config.aggregate in ("topk", "topk_reward") and not 1 <= config.top_k <= len(arrays):
             raise RewarderInputError(f"top_k must be between 1 and the number of demos ({len(arrays)}), got {config.top_k}")
         self.preprocessor: Preprocessor = make_preprocessor(
             config.preprocessor, encoder=encoder, update_every=config.update_every, seed=seed, device=self.device,
@@ -314,11 +314,11 @@ class Rewarder:
         self.episodes += 1
         if not info.converged:
             self.non_converged += 1
-            # TemporalOT's solver as published runs 100 log-domain iterations, converged or not: that is the
+            # TemporalOT's and OTR's solvers as published run 100 log-domain iterations, converged or not: that is the
             # method, not a problem to warn about on every first run (counted all the same); a cap or a
             # tolerance the user set is warned about as for any other preset
-            as_published = (cfg.preset == "temporal_ot" and cfg.solver == "sinkhorn_log" and cfg.tol is None
-                            and "max_iter" not in cfg.overrides)
+            as_published = (cfg.preset in ("temporal_ot", "otr") and cfg.solver == "sinkhorn_log"
+                            and not {"max_iter", "tol"} & set(cfg.overrides))
             if self.non_converged == 1 and not as_published:
                 warnings.warn(f"the {cfg.solver} solve stopped at its iteration cap with marginal error "
                               f"{float(info.marginal_error.max()):.3g}: the plan does not match the trajectories' "
