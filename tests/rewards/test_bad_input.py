@@ -74,7 +74,7 @@ def test_top_k_out_of_range(demos):
 
 
 def test_unknown_names_list_the_valid_ones(demos):
-    with pytest.raises(RewarderInputError, match="unknown preset 'rot'; valid: otil, pwil, sil, gwil, gdtw"):
+    with pytest.raises(RewarderInputError, match="unknown preset 'rot' \\(did you mean 'otr'\\?\\); valid: otil, pwil, sil, gwil, gdtw"):
         make_rewarder("rot", demos)
     with pytest.raises(RewarderInputError, match="unknown override.*cots.*valid: preprocessor, cost"):
         make_rewarder("otil", demos, cots="cosine")
@@ -82,8 +82,8 @@ def test_unknown_names_list_the_valid_ones(demos):
         ("cost", "manhattan", "cosine, euclidean, sqeuclidean"),
         ("solver", "hungarian", "sinkhorn, sinkhorn_log, emd, greedy"),
         ("preprocessor", "pca", "identity, expert_standardize"),
-        ("squash", "tanh", "linear, exp"),
-        ("aggregate", "median", "mean, argmax, topk, concat"),
+        ("squash", "tanh", "linear, exp, exp_atom"),
+        ("aggregate", "median", "mean, argmax, topk, topk_reward, concat"),
     ]:
         with pytest.raises(RewarderInputError, match=f"unknown {name} '{value}'; valid: {listed}"):
             make_rewarder("otil", demos, **{name: value})
