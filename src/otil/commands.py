@@ -213,7 +213,7 @@ def _agent_pairs(pairs: list[str] | None, command: str) -> dict[str, object]:
     for kv in pairs or []:
         key, sep, val = kv.partition("=")
         if not sep:
-            raise UsageError(f"--agent takes KEY=VALUE, got {kv!r}")
+            raise UsageError(f"--{'set' if command == 'label' else 'agent'} takes KEY=VALUE, got {kv!r}")
         agent[key.replace("-", "_")] = parse_value(val)
     return agent
 
