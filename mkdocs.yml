@@ -17,6 +17,7 @@ nav:
   - Reproducing the paper: reproduce.md
   - Rewarders in other libraries: integrations.md
   - Demonstrations: demonstrations.md
+  - Offline imitation: offline.md
   - Troubleshooting: troubleshooting.md
   - Benchmarks (development record):
       - benchmarks.md

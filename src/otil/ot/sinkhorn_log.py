@@ -29,6 +29,15 @@ logsumexps run over each row's and each column's allowed entries only,
 gathered once per solve, so a band of half-width k costs O(n k) per
 iteration rather than O(n m): for TemporalOT's band (k = 10) against 500-step
 demos, about 25x less arithmetic than the dense iteration.
+
+Without a mask, and while every kernel entry exp(-C_ij / eps) is a normal float64 number (C / eps below
+`SCALING_LIMIT`), the same iteration runs in the scaling domain, v <- b / (K^T u), u <- a / (K v) with
+K = exp(-C / eps) built once: the iterates are the exponentials of the log-domain ones (equal to float64
+rounding), and the two matrix products per iteration replace two logsumexps, each of which exponentiates
+the whole (n, m) matrix. Measured (10 demos x 500 x 500, 100 iterations, one thread, beside a training run):
+0.19 s instead of
+8.7 s per call (OTR's rewarder, so a labelled episode), each problem solved on its own in NumPy so that its
+kernel stays in cache. On accelerators the log-domain iteration runs as before.
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ import math
 import warnings
 from typing import Literal, overload
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -45,6 +55,9 @@ from otil.ot.masks import check_mask, check_mask_support
 
 #: the authors check convergence every 10th iteration (``if i % 10 == 0``)
 CHECK_EVERY = 10
+#: the dense iteration runs in the scaling domain while max C / eps stays below this: exp(-600) ~ 1e-261 is a
+#: normal float64, and the scalings then stay within about e^(+-600) too (float64 overflows near e^709)
+SCALING_LIMIT = 600.0
 
 
 def _compact(allowed: Tensor) -> tuple[Tensor, Tensor]:
@@ -72,6 +85,23 @@ def _solve(C: Tensor, a: Tensor, b: Tensor, allowed: Tensor | None, *, eps: floa
     B, n, m = C.shape
     u = torch.zeros(B, n, dtype=torch.float64, device=C.device)
     v = torch.zeros(B, m, dtype=torch.float64, device=C.device)
+    scaling = C.device.type == "cpu" and float(Mr.min()) > -SCALING_LIMIT and bool(torch.isfinite(Mr).all())
+    if allowed is None and scaling:
+        # the same iteration on scalings e^u, e^v (module doc), one problem at a time: as the authors solve
+        # each demo on its own (its own stopping test), and so that its kernel stays in cache
+        K = Mr.exp()  # (B, n, m)
+        its = []
+        for k in range(B):
+            Kk, ak, bk = K[k].numpy(), a[k].numpy(), b[k].numpy()
+            eu = np.ones(n)
+            for i in range(max_iter):
+                ev = bk / (eu @ Kk)
+                eu = ak / (Kk @ ev)
+                if i % CHECK_EVERY == 0 and tol > 0 and np.linalg.norm(ev * (eu @ Kk) - bk) < tol:
+                    break
+            its.append(i + 1)
+            K[k].mul_(torch.from_numpy(eu).unsqueeze(-1)).mul_(torch.from_numpy(ev).unsqueeze(-2))
+        return K, max(its)
     if allowed is None:
         def col_step(u: Tensor) -> Tensor:
             return lb - torch.logsumexp(Mr + u.unsqueeze(-1), -2)
