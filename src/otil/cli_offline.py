@@ -38,7 +38,7 @@ def _label(args: argparse.Namespace) -> int:
     from otil.commands import _agent_pairs
     from otil.offline import label_dataset
 
-    overrides = {k: v for k, v in _agent_pairs(args.overrides, "label").items()}
+    overrides = _agent_pairs(args.overrides, "label")
     res = label_dataset(args.dataset, demos=args.demos, out=args.out, preset=args.preset, overrides=overrides,
                         env_id=args.env, overwrite=args.overwrite, progress=not args.no_progress, device=args.device)
     print(f"labelled {res['episodes']} episodes ({res['steps']} steps) with {args.preset} in {res['seconds']:.1f} s "
