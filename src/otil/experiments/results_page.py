@@ -134,7 +134,8 @@ def cells() -> dict[str, list[Cell]]:
         "pixels": [
             from_run_logs("cartpole_swingup", "cartpole_swingup, 64 px, 100k frames, repeat 8, --config pixels-cpu", 8,
                           {"rl": [issue42 + f"cartpole_drq_preset_pen1e-3_s{s}" for s in range(3)],
-                           "otil --preprocessor tcn_encoder": [issue42 + "cartpole_otil_tcn_pen1e-3_s0"]}),
+                           "otil --preprocessor tcn_encoder": [issue42 + "cartpole_otil_tcn_pen1e-3_s0"],
+                           "otil, ATC's temporal contrast (--embedding contrast)": [issue42 + "cartpole_otil_atc_s0"]}),
         ],
         "atari": [
             from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k)", 4,
