@@ -306,7 +306,7 @@ def test_a_sweeps_report_prints_the_command_that_plans_the_same_cells(cost_sweep
     assert "--agent hidden_dim=32" in line and "--eval-every 1000" in line and "--suite cost" in line
     capsys.readouterr()
     assert main([*shlex.split(line)[1:], "--dry-run"]) == 0  # the printed command, run: the same cells
-    planned = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("dmc_")]
+    planned = [ln.split()[0] for ln in capsys.readouterr().out.splitlines() if ln.startswith("dmc_")]
     assert sorted(planned) == sorted(sw.load_manifest(out)["cells"])
 
 
