@@ -257,11 +257,11 @@ class DrQv2:
     COMPILED = ("_critic_loss", "_actor_loss")
 
     def _critic_loss(self, obs: Tensor, action: Tensor, next_obs: Tensor, reward: Tensor, discount: Tensor,
-                     std: Tensor, shifted: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+                     std: Tensor, shifted: bool = False) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
         """mse(Q_1, y) + mse(Q_2, y), y = r + discount min_i Q'_i(h', clip(mu(h') + clip(eps, c)) ), eps ~ N(0, std^2),
         h = encoder(aug(obs)), plus w times the temporal contrast of (h, h') when ``temporal_contrast_weight``
         w > 0; and the detached encoding h (the actor's input), mean Q_1, and the contrast's (loss, accuracy)
-        (zeros without it). ``shifted``: the replay has augmented obs and next_obs already."""
+        (None without it). ``shifted``: the replay has augmented obs and next_obs already."""
         c = self.config
         aug = (lambda x: x) if shifted else self._augment
         h = self.encoder(aug(obs))
@@ -273,7 +273,7 @@ class DrQv2:
             target = reward + discount * torch.min(tq1, tq2)
         q1, q2 = self.critic(h, action)
         loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
-        aux = torch.zeros(2, device=h.device)
+        aux = None
         if self.contrast is not None:
             # the positive is next_obs (n steps later), encoded for the target above: ATC encodes it with a
             # momentum copy of the encoder, which would cost one more conv pass per update; here the online
@@ -312,7 +312,7 @@ class DrQv2:
             self.encoder_opt.step()
 
         out = {"critic_loss": float(critic_loss.detach()), "q": float(q), "std": std}
-        if self.contrast is not None:
+        if aux is not None:
             self.contrast.update_target()
             out.update(contrast_loss=float(aux[0]), contrast_accuracy=float(aux[1]))
         if step >= self.actor_steps:  # before: the critic's update alone (actor_delay_frames)

@@ -26,6 +26,8 @@ import sys
 from dataclasses import dataclass, field
 from statistics import mean
 
+from otil.train.scores import SHIPPED_TABLE, _read_table, normalized_score, random_key
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 RESULTS = os.path.join(ROOT, "docs", "results")
 PAGE = os.path.join(ROOT, "docs", "results.md")
@@ -56,14 +58,13 @@ def _env_id(task: str) -> str:
 
 
 def random_return(task: str, repeat: int) -> float:
-    with open(os.path.join(ROOT, "src", "otil", "shipped", "random_returns.json")) as f:
-        table = json.load(f)
-    return float(table[f"{_env_id(task)}@repeat={repeat}"]["mean"])
+    """R_random from the shipped table only (`otil.train.scores`): the page depends on committed data, not on
+    this machine's cache."""
+    return float(_read_table(SHIPPED_TABLE)[random_key(_env_id(task), action_repeat=repeat)]["mean"])
 
 
 def score(ret: float, cell: Cell) -> float:
-    lo = random_return(cell.task, cell.repeat)
-    return (ret - lo) / (cell.demos_return - lo)
+    return normalized_score(ret, cell.demos_return, random_return(cell.task, cell.repeat))
 
 
 def published(setting: str, task: str, frames: int) -> tuple[float, str] | None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import math
 import os
 import signal
 import sys
@@ -70,7 +71,7 @@ class EvalLines:
             return
         fps = (frame - self.start) / max(time.time() - self.t0, 1e-9)
         eta = (self.total - frame) / fps if fps > 0 else float("nan")
-        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if eta == eta and eta < 86400 * 30 else "-"
+        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) and eta < 86400 * 30 else "-"
         print(f"{self.label}frame {frame}/{self.total}  eval return {ret:.1f}  {fps:.0f} frames/s  ETA {eta_s}",
               file=sys.stderr, flush=True)
 
