@@ -17,7 +17,7 @@ $(BIN)/otil: pyproject.toml
 	$(PY) -m venv $(VENV)
 	# torch first and pinned to a build: an unpinned torch from PyPI is a multi-GB CUDA build.
 	$(if $(strip $(TORCH)),$(BIN)/pip install -q $(TORCH) $(if $(strip $(TORCH_INDEX)),--extra-index-url $(TORCH_INDEX)))
-	$(BIN)/pip install -q -e ".[test,plot,dmc,atari,ray,sb3,minari,wandb,slurm,docs]"
+	$(BIN)/pip install -q -e ".[test,plot,dmc,atari,ray,sb3,minari,offline,wandb,slurm,docs]"
 	touch $(BIN)/otil
 
 setup: $(BIN)/otil

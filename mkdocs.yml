@@ -39,6 +39,7 @@ nav:
       - otil.agents: api/agents.md
       - otil.experiments: api/experiments.md
       - otil.integrations: api/integrations.md
+      - otil.offline: api/offline.md
 extra_css:
   - stylesheets/extra.css
 extra_javascript:

@@ -26,7 +26,7 @@ from otil.commands import (  # noqa: F401 - the handlers, and names the tests an
 from otil.cli_flags import (
     FRAME_SIZE_HELP, _compile_flag, _config_flag, _Help, _rl_flags, _seeds_flags, _wandb_flags,
 )
-from otil.cli_offline import _add_label
+from otil.cli_offline import _add_dataset, _add_label, _add_offline
 
 
 def _add_rewards_demo(sub: Any) -> None:
@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for add in (_add_rewards_demo, _add_rl, _add_expert, _add_demos, _add_train, _add_quickstart, _add_eval,
                 _add_rescore, _add_report, _add_sweep, _add_figure, _add_import, _add_export, _add_presets,
-                _add_label):
+                _add_label, _add_offline, _add_dataset):
         add(sub)
     for name, sp in sub.choices.items():  # every command: wrapped prose, and an example at the end of --help
         sp.formatter_class = _Help

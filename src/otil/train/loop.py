@@ -59,11 +59,11 @@ class EvalLines:
     evaluation when stderr is not one (a pipe, a log file, a batch job), where a bar would be one long
     line; ``progress="lines"`` (`LINES`): the lines only; ``False``: nothing (library calls, sweep cells)."""
 
-    def __init__(self, progress: bool | str, *, total: int, start: int, label: str = "") -> None:
+    def __init__(self, progress: bool | str, *, total: int, start: int, label: str = "", unit: str = "frame") -> None:
         tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
         self.bar = progress is True and tty
         self.lines = progress == LINES or (progress is True and not tty)
-        self.total, self.start, self.label, self.t0 = total, start, label, time.time()
+        self.total, self.start, self.label, self.unit, self.t0 = total, start, label, unit, time.time()
 
     def __call__(self, frame: int, ret: float) -> None:
         """frame 20000/100000  eval return 312.4  85 frames/s  ETA 0:15:41"""
@@ -72,7 +72,7 @@ class EvalLines:
         fps = (frame - self.start) / max(time.time() - self.t0, 1e-9)
         eta = (self.total - frame) / fps if fps > 0 else float("nan")
         eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) and eta < 86400 * 30 else "-"
-        print(f"{self.label}frame {frame}/{self.total}  eval return {ret:.1f}  {fps:.0f} frames/s  ETA {eta_s}",
+        print(f"{self.label}{self.unit} {frame}/{self.total}  eval return {ret:.1f}  {fps:.0f} {self.unit}s/s  ETA {eta_s}",
               file=sys.stderr, flush=True)
 
 
