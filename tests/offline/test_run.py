@@ -65,6 +65,9 @@ def test_a_run_writes_otil_trains_files_and_evaluates_in_the_environment(tmp_pat
 
     (run,) = find_runs([str(out)])
     assert run.method == "td3bc offline" and list(run.frames) == [0, 10, 20, 30]
+    from otil.experiments.plots import curves_figure
+
+    assert run.x_unit == "gradient updates" and curves_figure([run]).axes[0].get_xlabel() == "gradient updates"
 
 
 def test_learning_uses_the_labels_never_the_true_rewards(tmp_path):

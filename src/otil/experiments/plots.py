@@ -46,9 +46,11 @@ def curves_figure(runs: list[Run], *, title: str | None = None) -> Any:
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         expert = None
+        units = set()
         for (env_id, method), rs in groups.items():
             if env_id != task:
                 continue
+            units.update(r.x_unit for r in rs)
             n = min(len(r.frames) for r in rs)
             x = rs[0].frames[:n]
             mean, lo, hi = mean_ci(np.stack([r.returns[:n] for r in rs]))
@@ -58,7 +60,7 @@ def curves_figure(runs: list[Run], *, title: str | None = None) -> Any:
         if expert:
             ax.axhline(expert, color="k", ls="--", lw=1, label="expert")
         ax.set_title(task)
-        ax.set_xlabel("frames")
+        ax.set_xlabel(" / ".join(sorted(units)) or "frames")  # otil offline's runs count gradient updates
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_frames_tick))
         ax.set_ylabel(f"episode return (true)\nband: {CI_NOTE}", fontsize=9)
         long = max(len(label) for label in ax.get_legend_handles_labels()[1]) > 28

@@ -38,6 +38,7 @@ class Run:
     random_return: float | None = None  # random play's mean return: its environment and repeat's baseline
     # (otil.train.scores.random_baseline), else what the run recorded (None: recorded before otil kept it)
     frames_budget: int | None = None  # the --frames the run was started with (None: not recorded)
+    x_unit: str = "frames"  # what ``frames`` counts: environment frames, or gradient updates (otil offline)
 
     @property
     def final(self) -> float:
@@ -163,7 +164,8 @@ def load_run(path: str) -> Run | None:
                expert_return=(cfg.get("demos") or {}).get("mean_return"), finished=finished,
                settings=tuple(sorted((k, str(v)) for k, v in settings.items())), labelled=bool(cfg.get("label")),
                random_return=random,
-               frames_budget=_int_or_none(args.get("frames")))
+               frames_budget=_int_or_none(args.get("frames", args.get("updates"))),
+               x_unit=str(cfg.get("x_unit") or "frames"))
 
 
 def _int_or_none(x: Any) -> int | None:
