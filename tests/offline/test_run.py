@@ -82,20 +82,32 @@ def test_learning_uses_the_labels_never_the_true_rewards(tmp_path):
     assert OfflineData.from_episodes(got, reward_scale="returns").reward_scale == pytest.approx(40.0)
 
 
-def test_interrupted_and_resumed_equals_one_straight_run(tmp_path, monkeypatch):
+class Killed(BaseException):
+    """A SIGKILL: the process ends where it is, no checkpoint and no summary written."""
+
+
+@pytest.mark.parametrize("how", ["sigint", "sigkill"])
+def test_interrupted_and_resumed_equals_one_straight_run(tmp_path, monkeypatch, how):
     _dataset(str(tmp_path / "d.hdf5"))
-    straight = _run(tmp_path, "straight")
+    straight = _run(tmp_path, "straight", eval_every=5)
     update = OfflineLearner.update
 
-    def stop_at_15(self, batch):
+    def stop_at_17(self, batch):
         out = update(self, batch)
-        if self.updates == 15:
+        if self.updates == 17:
+            if how == "sigkill":  # between checkpoints (10 and 20): rows 15 and beyond must go on resume
+                raise Killed
             signal.raise_signal(signal.SIGINT)  # Ctrl-C: the run saves a checkpoint and stops
         return out
 
-    monkeypatch.setattr(OfflineLearner, "update", stop_at_15)
-    s = _run(tmp_path, "stopped")
-    assert s["interrupted"] and s["updates"] == 15 and not (tmp_path / "stopped" / "agent.pt").exists()
+    monkeypatch.setattr(OfflineLearner, "update", stop_at_17)
+    if how == "sigkill":
+        with pytest.raises(Killed):
+            _run(tmp_path, "stopped", eval_every=5)
+        assert [r["frame"] for r in _rows(tmp_path / "stopped" / "eval.csv")] == ["0", "5", "10", "15"]
+    else:
+        s = _run(tmp_path, "stopped", eval_every=5)
+        assert s["interrupted"] and s["updates"] == 17 and not (tmp_path / "stopped" / "agent.pt").exists()
     monkeypatch.setattr(OfflineLearner, "update", update)
     s2 = offline(dataset=str(tmp_path / "d.hdf5"), out=str(tmp_path / "stopped"), updates=30, resume=True,
                  progress=False)
@@ -111,7 +123,7 @@ def test_interrupted_and_resumed_equals_one_straight_run(tmp_path, monkeypatch):
     # a finished run given a larger budget trains further
     s3 = offline(dataset=str(tmp_path / "d.hdf5"), out=str(tmp_path / "stopped"), updates=40, resume=True,
                  progress=False)
-    assert s3["updates"] == 40 and [r["frame"] for r in _rows(tmp_path / "stopped" / "eval.csv")][-2:] == ["30", "40"]
+    assert s3["updates"] == 40 and [r["frame"] for r in _rows(tmp_path / "stopped" / "eval.csv")][-4:] == ["25", "30", "35", "40"]
     assert json.loads((tmp_path / "stopped" / "config.json").read_text())["args"]["updates"] == 40
 
 
