@@ -100,3 +100,32 @@ def test_otil_dataset_on_the_command_line(rl_run, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["dataset", "suite", "--out", str(tmp_path / "s")])
     assert "suite needs --env, --expert" in capsys.readouterr().err
+
+
+def test_minari_copies_carry_their_environment_through_labelling_to_offline(tmp_path, monkeypatch):
+    pytest.importorskip("minari")
+    pytest.importorskip("torchrl")
+    from otil.data.shipped import SHIPPED_DEMOS
+    from otil.offline import label_dataset
+    from otil.offline.datasets import read_dataset
+    from otil.offline.run import offline
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    policy_dataset(run=EXPERT, out=str(tmp_path / "e.hdf5"), episodes=1, progress=False,
+                   minari_id="otiltest/cartpole/expert-v0")
+    eps, meta = read_dataset("otiltest/cartpole/expert-v0")
+    assert meta == {"env_id": "dmc:cartpole_swingup", "action_repeat": 2}
+    np.testing.assert_allclose(eps[0].observations, read_hdf5(str(tmp_path / "e.hdf5"))[0][0].observations)
+    label_dataset("otiltest/cartpole/expert-v0", demos=SHIPPED_DEMOS, out="otiltest/cartpole/expert-otr-v0",
+                  progress=False)
+    assert read_dataset("otiltest/cartpole/expert-otr-v0")[1] == meta
+    s = offline(dataset="otiltest/cartpole/expert-otr-v0", out=str(tmp_path / "run"), algo="td3bc", updates=4,
+                eval_every=4, eval_episodes=1, progress=False)  # no --env: the dataset says
+    assert s["updates"] == 4
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["args"]["env_id"] == "dmc:cartpole_swingup" and cfg["dataset"]["minari_id"] == "otiltest/cartpole/expert-otr-v0"
+    assert cfg["dataset"]["label"]["preset"] == "otr"
+    with pytest.raises(DatasetError, match="exists"):
+        policy_dataset(run=EXPERT, out=str(tmp_path / "e2.hdf5"), episodes=1, progress=False,
+                       minari_id="otiltest/cartpole/expert-v0")
+    assert not (tmp_path / "e2.hdf5").exists()  # refused before any work

@@ -148,3 +148,38 @@ def write_minari(dataset_id: str, episodes: list[Episode], *, like: Any, descrip
         minari.create_dataset_from_buffers(dataset_id, buffers, env=getattr(like, "env_spec", None),
                                            observation_space=like.observation_space, action_space=like.action_space,
                                            algorithm_name="otil label", description=description, data_format="hdf5")
+
+
+#: how the descriptions of the Minari datasets otil writes begin (then a JSON record)
+DATASET_TAG, LABEL_TAG = "otil dataset: ", "otil label: "
+
+
+def read_dataset(source: str) -> tuple[list[Episode], dict[str, Any]]:
+    """Episodes of an .hdf5 file or a local Minari dataset, and what it says of itself: ``env_id`` and
+    ``action_repeat`` where it records them (otil's datasets, and the copies `otil label` makes of them)."""
+    if is_hdf5(source):
+        episodes, attrs = read_hdf5(source)
+        return episodes, hdf5_meta(attrs)
+    episodes, ds = read_minari(source)
+    return episodes, minari_meta(ds)
+
+
+def hdf5_meta(attrs: dict[str, Any]) -> dict[str, Any]:
+    return {k: attrs[k] for k in ("env_id", "action_repeat") if k in attrs}
+
+
+def minari_meta(ds: Any) -> dict[str, Any]:
+    """``env_id`` and ``action_repeat`` from the description otil wrote, or an otil id as the env spec's."""
+    desc = str(ds.storage.metadata.get("description") or "")
+    meta: dict[str, Any] = {}
+    for tag in (DATASET_TAG, LABEL_TAG):
+        if desc.startswith(tag):
+            try:
+                rec = json.loads(desc[len(tag):])
+            except ValueError:
+                break
+            meta = rec if tag == DATASET_TAG else rec.get("dataset_meta") or {}
+    spec_id = getattr(getattr(ds, "env_spec", None), "id", None) or ""
+    if ":" in spec_id:  # an otil id (dmc:..., gym:...)
+        meta.setdefault("env_id", spec_id)
+    return {k: meta[k] for k in ("env_id", "action_repeat") if meta.get(k) is not None}

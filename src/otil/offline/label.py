@@ -25,9 +25,8 @@ import numpy as np
 from otil import __version__
 from otil.data import load_demos
 from otil.data.demos import file_sha256
-from otil.offline.datasets import DatasetError, is_hdf5, read_hdf5, read_minari, write_hdf5, write_minari
-
-LABEL_TAG = "otil label: "
+from otil.offline.datasets import (LABEL_TAG, DatasetError, hdf5_meta, is_hdf5, minari_meta, read_hdf5, read_minari,
+                                   write_hdf5, write_minari)
 
 
 def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", overrides: dict[str, Any] | None = None,
@@ -61,6 +60,7 @@ def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", ove
             minari.delete_dataset(out)
         episodes, like = read_minari(source)
         attrs = {}
+    source_meta = hdf5_meta(attrs) if like is None else minari_meta(like)
     demo_set = load_demos(demos, env_id=env_id) if env_id else load_demos(demos)
     dim = episodes[0].observations.shape[1:]
     if tuple(demo_set.observations[0].shape[1:]) != tuple(dim):
@@ -79,7 +79,7 @@ def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", ove
     record = {"preset": preset, "overrides": dict(overrides or {}), "rewarder": rewarder.config.to_dict(),
               "demos": {"path": os.path.abspath(demos), "sha256": file_sha256(demos), "num_demos": len(demo_set),
                         "env_id": demo_set.meta.get("env_id"), "returns": [float(r) for r in demo_set.returns]},
-              "source": source, "otil_version": __version__,
+              "source": source, "dataset_meta": source_meta, "otil_version": __version__,
               "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
               "non_converged": int(rewarder.last_info.get("non_converged", 0))}
     if like is None:

@@ -7,7 +7,7 @@
   run's buffer holds its pseudo-rewards.
 - ``mix``: the episodes of several datasets of one environment, one after the other ("medium-expert").
 - `make_suite` (``otil dataset suite``): the whole set for one task from one command: a SAC trained on the
-  true reward for ``medium_frames`` frames (the "medium" policy, well short of the expert), then
+  true reward for ``medium_frames`` frames (the "medium" policy, well short of the expert; `MEDIUM_SAC`), then
   ``medium.hdf5`` (its episodes), ``medium_replay.hdf5`` (its buffer), ``expert.hdf5`` (the expert's
   episodes) and ``medium_expert.hdf5`` (the two mixed), with a ``suite.json`` of returns and sizes.
 
@@ -26,22 +26,31 @@ from typing import Any
 import numpy as np
 
 from otil import __version__
-from otil.offline.datasets import DatasetError, Episode, read_hdf5, write_hdf5
+from otil.offline.datasets import DATASET_TAG, DatasetError, Episode, read_hdf5, write_hdf5
 
 KINDS = ("policy", "replay", "mix")
+#: the SAC that makes a suite's medium policy
+MEDIUM_SAC = {"hidden_dim": 256, "lr": 3e-4, "seed_frames": 4000}
 
 
-def _check_out(out: str, overwrite: bool) -> None:
+def _check_out(out: str, overwrite: bool, minari_id: str | None = None) -> None:
+    """Refuse before any work: an ``out`` that is not .hdf5 or exists, a Minari id that exists."""
     if not out.endswith((".hdf5", ".h5")):
         raise DatasetError(f"--out {out}: otil writes datasets as .hdf5 files")
     if os.path.exists(out) and not overwrite:
         raise DatasetError(f"{out} already exists; pass --overwrite to replace it, or give another --out")
+    if minari_id:
+        import minari
+
+        if minari_id in minari.list_local_datasets():
+            raise DatasetError(f"the Minari dataset {minari_id} exists; delete it (minari delete {minari_id}) or "
+                               "give another --minari id")
 
 
 def _attrs(*, env_id: str, action_repeat: int, kind: str, source: Any, episodes: list[Episode]) -> dict[str, Any]:
     returns = [float(e.rewards.sum()) for e in episodes]
     return {"env_id": env_id, "action_repeat": int(action_repeat), "otil_dataset": json.dumps({
-        "kind": kind, "source": source, "episodes": len(episodes), "transitions": int(sum(len(e) for e in episodes)),
+        "env_id": env_id, "action_repeat": int(action_repeat), "kind": kind, "source": source, "episodes": len(episodes), "transitions": int(sum(len(e) for e in episodes)),
         "mean_return": float(np.mean(returns)), "min_return": float(np.min(returns)),
         "max_return": float(np.max(returns)), "otil_version": __version__,
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds")})}
@@ -51,7 +60,7 @@ def _write(out: str, episodes: list[Episode], attrs: dict[str, Any], minari_id: 
     write_hdf5(out, episodes, attrs=attrs)
     if minari_id:
         write_minari_from(minari_id, episodes, env_id=attrs["env_id"], action_repeat=attrs["action_repeat"],
-                          description=f"otil dataset: {attrs['otil_dataset']}")
+                          description=DATASET_TAG + attrs["otil_dataset"])
     return {"out": out, **json.loads(attrs["otil_dataset"])}
 
 
@@ -63,9 +72,6 @@ def write_minari_from(dataset_id: str, episodes: list[Episode], *, env_id: str, 
     from otil.envs import make
     from otil.offline.datasets import write_minari
 
-    if dataset_id in minari.list_local_datasets():
-        raise DatasetError(f"the Minari dataset {dataset_id} exists; delete it (minari delete {dataset_id}) or give "
-                           "another --minari id")
     env = make(env_id, obs="states", **({"action_repeat": action_repeat} if env_id.startswith("dmc:") else {}))
 
     class Like:
@@ -86,7 +92,7 @@ def policy_dataset(*, run: str, out: str, episodes: int = 100, seed: int = 0, no
         raise DatasetError(f"--episodes must be at least 1, got {episodes}")
     if noise is not None and noise < 0:
         raise DatasetError(f"--noise must be >= 0, got {noise}")
-    _check_out(out, overwrite)
+    _check_out(out, overwrite, minari_id)
     agent, env, cfg = load_run(run, seed=seed)
     if (cfg.get("obs") or cfg["args"].get("obs") or "states") != "states":
         raise DatasetError(f"{run} is a pixel agent; otil's offline datasets hold states")
@@ -119,7 +125,7 @@ def replay_dataset(*, run: str, out: str, overwrite: bool = False, minari_id: st
     """The episodes in ``run``'s checkpointed replay buffer, oldest first (D4RL's medium-replay)."""
     from otil.train import checkpoint as ckpt
 
-    _check_out(out, overwrite)
+    _check_out(out, overwrite, minari_id)
     cfg_path, ckpt_path = os.path.join(run, "config.json"), os.path.join(run, ckpt.CHECKPOINT)
     for p in (cfg_path, ckpt_path):
         if not os.path.exists(p):
@@ -159,7 +165,7 @@ def mix_datasets(*, sources: list[str], out: str, overwrite: bool = False, minar
     """The episodes of ``sources`` (otil datasets of one environment and repeat), one file after the other."""
     if len(sources) < 2:
         raise DatasetError("--mix takes at least two datasets")
-    _check_out(out, overwrite)
+    _check_out(out, overwrite, minari_id)
     eps: list[Episode] = []
     ids = set()
     for s in sources:
@@ -187,9 +193,11 @@ def make_suite(*, env_id: str, expert: str, out: str, medium_frames: int = 50_00
     if not overwrite and (found := [p for p in files.values() if os.path.exists(p)]):
         raise DatasetError(f"{', '.join(found)} exist; pass --overwrite to make them again")
     medium_run = os.path.join(out, "medium_run")
-    # the medium policy: SAC on the true reward, stopped early; checkpoint at the end so its replay is kept
+    # the medium policy: SAC on the true reward, stopped early (CPU-sized: two 256-unit layers, lr 3e-4, 4000 seed
+    # frames); a checkpoint at the end keeps its replay
     rl(env_id=env_id, out=medium_run, frames=medium_frames, seed=seed, eval_every=max(medium_frames // 5, 1),
-       checkpoint_every=medium_frames, progress=progress, overwrite=overwrite)
+       checkpoint_every=medium_frames, progress=progress, overwrite=overwrite, hidden_dim=MEDIUM_SAC["hidden_dim"],
+       seed_frames=MEDIUM_SAC["seed_frames"], agent_overrides={"lr": MEDIUM_SAC["lr"]})
     bar = progress is True
     res = {"medium": policy_dataset(run=medium_run, out=files["medium"], episodes=episodes, seed=seed + 1,
                                     overwrite=overwrite, progress=bar),
@@ -198,7 +206,7 @@ def make_suite(*, env_id: str, expert: str, out: str, medium_frames: int = 50_00
                                     overwrite=overwrite, progress=bar)}
     res["medium_expert"] = mix_datasets(sources=[files["medium"], files["expert"]], out=files["medium_expert"],
                                         overwrite=overwrite)
-    manifest = {"env_id": env_id, "expert": os.path.abspath(expert), "medium_frames": medium_frames,
+    manifest = {"env_id": env_id, "expert": os.path.abspath(expert), "medium_frames": medium_frames, "medium_sac": MEDIUM_SAC,
                 "episodes": episodes, "seed": seed, "datasets": res}
     with open(os.path.join(out, "suite.json"), "w") as f:
         json.dump(manifest, f, indent=2)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from otil import __version__
-from otil.offline.datasets import DatasetError, Episode, is_hdf5, read_hdf5, read_minari
+from otil.offline.datasets import DatasetError, Episode, is_hdf5, read_dataset
 from otil.offline.learners import OfflineLearner, make_config
 from otil.train import checkpoint as ckpt
 from otil.train.loop import LINES, CSVLog, EvalLines, evaluate, write_summary
@@ -109,18 +109,6 @@ class OfflineLoopConfig:
         for name in ("updates", "eval_every", "eval_episodes", "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
-
-
-def read_dataset(source: str) -> tuple[list[Episode], dict[str, Any]]:
-    """Episodes and what the dataset says of itself (``env_id``, ``action_repeat`` where it records them)."""
-    if is_hdf5(source):
-        episodes, attrs = read_hdf5(source)
-        meta = {k: attrs[k] for k in ("env_id", "action_repeat") if k in attrs}
-    else:
-        episodes, ds = read_minari(source)
-        spec_id = getattr(getattr(ds, "env_spec", None), "id", None) or ""
-        meta = {"env_id": spec_id} if ":" in spec_id else {}  # an otil id (dmc:..., gym:...); else --env says
-    return episodes, meta
 
 
 def check_dataset(episodes: list[Episode], env: Any, source: str) -> None:

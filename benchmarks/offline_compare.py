@@ -1,0 +1,133 @@
+"""Every otil reward as an offline labeller: IQL on each preset's labels against IQL on the true rewards.
+
+Run:  python benchmarks/offline_compare.py --out offline_grid [--tasks cartpole_swingup walker_walk cheetah_run]
+          [--presets otr otil pwil temporal_ot segment_matching min_distance] [--demos 1 10] [--seeds 0 1 2]
+          [--dataset medium_replay] [--updates 100000] [--medium-frames 50000]
+
+For each task: the D4RL-like suite from otil's expert (`otil dataset suite`, made once), the chosen dataset
+labelled by every preset against the first 1 and 10 shipped demos (`otil label --set num_demos=N`), and one
+IQL run (`otil offline`) per labelling and seed, beside IQL on the file's true rewards. Everything is kept
+under --out and skipped when already there (a finished run), resumed when interrupted; rerun the same
+command to continue. Writes OUT/offline_compare.csv (one row per task, labeller, demos: the mean final true
+return over seeds, its seeds, and the ratio to IQL on the true rewards) and OUT/offline_compare.png, and
+prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.join(HERE, "..")
+sys.path.insert(0, os.path.join(ROOT, "src"))
+
+
+def finished(run: str) -> float | None:
+    """The final return of a finished offline run, else None."""
+    try:
+        with open(os.path.join(run, "summary.json")) as f:
+            s = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return None if s.get("interrupted") else s.get("final_eval_return")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--tasks", nargs="+", default=["cartpole_swingup", "walker_walk", "cheetah_run"])
+    ap.add_argument("--presets", nargs="+", default=["otr", "otil", "pwil", "temporal_ot", "segment_matching",
+                                                      "min_distance"])
+    ap.add_argument("--demos", nargs="+", type=int, default=[1, 10])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ap.add_argument("--dataset", default="medium_replay", choices=["medium", "medium_replay", "medium_expert"])
+    ap.add_argument("--updates", type=int, default=100_000)
+    ap.add_argument("--eval-every", type=int, default=10_000)
+    ap.add_argument("--medium-frames", type=int, default=50_000)
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per policy in the suite")
+    args = ap.parse_args(argv)
+
+    from otil.offline.label import label_dataset
+    from otil.offline.make import make_suite
+    from otil.offline.run import offline, resume_offline
+    from otil.train.loop import LINES
+
+    rows = []
+    for task in args.tasks:
+        ddir = os.path.join(args.out, "datasets", task)
+        if not os.path.exists(os.path.join(ddir, "suite.json")):
+            make_suite(env_id=f"dmc:{task}", expert=os.path.join(ROOT, "data", "experts", task), out=ddir,
+                       medium_frames=args.medium_frames, episodes=args.episodes, progress=LINES)
+        source = os.path.join(ddir, f"{args.dataset}.hdf5")
+        demos = os.path.join(ROOT, "data", "demos", f"{task}.npz")
+        labels = [("true", 0, source)]
+        for preset in args.presets:
+            for n in args.demos:
+                path = os.path.join(ddir, f"{args.dataset}_{preset}_d{n}.hdf5")
+                if not os.path.exists(path):
+                    res = label_dataset(source, demos=demos, out=path, preset=preset, overrides={"num_demos": n},
+                                        progress=False)
+                    print(f"{task}: labelled {args.dataset} with {preset} ({n} demos): {res['steps_per_s']:.0f} "
+                          "steps/s", flush=True)
+                labels.append((preset, n, path))
+        for name, n, path in labels:
+            finals = []
+            for seed in args.seeds:
+                run = os.path.join(args.out, "runs", task, args.dataset, f"{name}_d{n}", f"seed_{seed}")
+                final = finished(run)
+                if final is None:
+                    print(f"{task} {name} ({n} demos) seed {seed}", flush=True)
+                    if os.path.exists(os.path.join(run, "checkpoint.pt")):
+                        s = resume_offline(run, updates=args.updates, progress=LINES)
+                    else:
+                        s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
+                                    checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
+                    final = s["final_eval_return"]
+                finals.append(float(final))
+            rows.append({"task": task, "dataset": args.dataset, "labeller": name, "demos": n, "seeds": len(finals),
+                         "updates": args.updates, "mean_final_return": sum(finals) / len(finals),
+                         "finals": " ".join(f"{x:.1f}" for x in finals)})
+    true = {r["task"]: r["mean_final_return"] for r in rows if r["labeller"] == "true"}
+    for r in rows:
+        r["ratio_to_true_rewards"] = r["mean_final_return"] / true[r["task"]] if true[r["task"]] else float("nan")
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "offline_compare.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"{'task':18s} {'labeller':18s} {'demos':>5s} {'seeds':>5s} {'final return':>12s} {'/ true':>7s}")
+    for r in rows:
+        print(f"{r['task']:18s} {r['labeller']:18s} {r['demos']:5d} {r['seeds']:5d} {r['mean_final_return']:12.1f} "
+              f"{r['ratio_to_true_rewards']:7.2f}")
+    plot(rows, os.path.join(args.out, "offline_compare.png"))
+    return 0
+
+
+def plot(rows: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["task"] for r in rows})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.6), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        rs = [r for r in rows if r["task"] == task]
+        ax.bar(range(len(rs)), [r["ratio_to_true_rewards"] for r in rs])
+        ax.axhline(0.9, color="k", ls="--", lw=1, label="0.9 of IQL on true rewards")
+        ax.set_xticks(range(len(rs)), [f"{r['labeller']}" + (f" ({r['demos']})" if r["demos"] else "") for r in rs],
+                      rotation=60, ha="right", fontsize=8)
+        ax.set_title(f"{task}, {rs[0]['dataset']}, {rs[0]['seeds']} seeds")
+        ax.set_ylabel("final return / IQL on true rewards")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
