@@ -167,6 +167,9 @@ def _dataset(args: argparse.Namespace) -> int:
         man = make.make_suite(env_id=args.env, expert=args.expert, out=args.out, medium_frames=args.medium_frames,
                               episodes=args.episodes, seed=args.seed, overwrite=args.overwrite,
                               progress=LINES if args.no_progress else True)
+        if man.get("interrupted"):
+            print(f"stopped while training the medium policy ({man['medium_run']}); rerun the same command to continue")
+            return 130
         for name, r in man["datasets"].items():
             print(f"{name}: {r['episodes']} episodes, {r['transitions']} transitions, mean return "
                   f"{r['mean_return']:.1f}: {r['out']}")

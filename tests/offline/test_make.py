@@ -129,3 +129,20 @@ def test_minari_copies_carry_their_environment_through_labelling_to_offline(tmp_
         policy_dataset(run=EXPERT, out=str(tmp_path / "e2.hdf5"), episodes=1, progress=False,
                        minari_id="otiltest/cartpole/expert-v0")
     assert not (tmp_path / "e2.hdf5").exists()  # refused before any work
+
+
+def test_a_suite_is_four_datasets_from_one_command(tmp_path):
+    from otil.offline.make import make_suite
+
+    out = str(tmp_path / "suite")
+    man = make_suite(env_id="dmc:cartpole_swingup", expert=EXPERT, out=out, medium_frames=2000, episodes=1,
+                     eval_every=2000, progress=False)  # 2000 frames: random play only (4000 seed frames), enough to check the plumbing
+    assert set(man["datasets"]) == {"medium", "medium_replay", "expert", "medium_expert"}
+    assert [man["datasets"][k]["episodes"] for k in ("medium", "medium_replay", "expert", "medium_expert")] == [1, 2, 1, 2]
+    assert man["datasets"]["expert"]["mean_return"] > 5 * man["datasets"]["medium"]["mean_return"]
+    assert json.load(open(os.path.join(out, "suite.json")))["medium_sac"]["hidden_dim"] == 256
+    with pytest.raises(DatasetError, match="exist; pass --overwrite"):
+        make_suite(env_id="dmc:cartpole_swingup", expert=EXPERT, out=out, medium_frames=2000, episodes=1,
+                   progress=False)
+    with pytest.raises(DatasetError, match="an expert of dmc:cartpole_swingup, not of dmc:walker_walk"):
+        make_suite(env_id="dmc:walker_walk", expert=EXPERT, out=str(tmp_path / "w"), progress=False)

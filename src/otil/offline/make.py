@@ -180,8 +180,11 @@ def mix_datasets(*, sources: list[str], out: str, overwrite: bool = False, minar
 
 
 def make_suite(*, env_id: str, expert: str, out: str, medium_frames: int = 50_000, episodes: int = 100,
-               seed: int = 0, overwrite: bool = False, progress: bool | str = True) -> dict[str, Any]:
-    """medium, medium-replay, expert and medium-expert datasets of ``env_id`` under ``out`` (module doc)."""
+               seed: int = 0, eval_every: int | None = None, overwrite: bool = False, progress: bool | str = True
+               ) -> dict[str, Any]:
+    """medium, medium-replay, expert and medium-expert datasets of ``env_id`` under ``out`` (module doc).
+
+    ``eval_every``: frames between the medium run's evaluations (default a fifth of its frames)."""
     from otil.train.run import rl
 
     with open(os.path.join(expert, "config.json")) as f:
@@ -194,10 +197,14 @@ def make_suite(*, env_id: str, expert: str, out: str, medium_frames: int = 50_00
         raise DatasetError(f"{', '.join(found)} exist; pass --overwrite to make them again")
     medium_run = os.path.join(out, "medium_run")
     # the medium policy: SAC on the true reward, stopped early (CPU-sized: two 256-unit layers, lr 3e-4, 4000 seed
-    # frames); a checkpoint at the end keeps its replay
-    rl(env_id=env_id, out=medium_run, frames=medium_frames, seed=seed, eval_every=max(medium_frames // 5, 1),
-       checkpoint_every=medium_frames, progress=progress, overwrite=overwrite, hidden_dim=MEDIUM_SAC["hidden_dim"],
-       seed_frames=MEDIUM_SAC["seed_frames"], agent_overrides={"lr": MEDIUM_SAC["lr"]})
+    # frames); a checkpoint at the end keeps its replay. A medium run stopped before (Ctrl-C) continues.
+    resume = not overwrite and os.path.exists(os.path.join(medium_run, "checkpoint.pt"))
+    summary = rl(env_id=env_id, out=medium_run, frames=medium_frames, seed=seed, eval_every=eval_every or max(medium_frames // 5, 1),
+                 checkpoint_every=medium_frames, progress=progress, overwrite=overwrite, resume=resume,
+                 hidden_dim=MEDIUM_SAC["hidden_dim"], seed_frames=MEDIUM_SAC["seed_frames"],
+                 agent_overrides={"lr": MEDIUM_SAC["lr"]})
+    if summary.get("interrupted"):
+        return {"interrupted": True, "medium_run": medium_run}
     bar = progress is True
     res = {"medium": policy_dataset(run=medium_run, out=files["medium"], episodes=episodes, seed=seed + 1,
                                     overwrite=overwrite, progress=bar),
