@@ -39,25 +39,37 @@ from torch import Tensor, nn
 ALGOS = ("iql", "td3bc")
 
 
-def _check_positive(config: Any, names: tuple[str, ...]) -> None:
-    for name in names:
-        v = getattr(config, name)
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{type(config).__name__}.{name} must be a positive number, got {v!r}")
-
-
 @dataclass(frozen=True)
-class IQLConfig:
-    """IQL's settings for MuJoCo locomotion (its code's ``configs/mujoco_config.py``; OTR trains with them)."""
+class _Shared:
+    """The settings both learners have, and their checks."""
 
     hidden_dim: int = 256
-    """width of the two hidden layers of actor, critics and value"""
+    """width of the two hidden layers of every network"""
     lr: float = 3e-4
-    """Adam learning rate (the actor's decays to 0 on a cosine over the run)"""
+    """Adam learning rate"""
     batch_size: int = 256
     discount: float = 0.99
     tau: float = 0.005
-    """Polyak rate of the target critics"""
+    """Polyak rate of the target networks"""
+
+    POSITIVE = ("hidden_dim", "lr", "batch_size", "tau")
+
+    def __post_init__(self) -> None:
+        for name in self.POSITIVE:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{type(self).__name__}.{name} must be a positive number, got {v!r}")
+        if not 0 < self.discount < 1:
+            raise ValueError(f"{type(self).__name__}.discount must lie in (0, 1), got {self.discount}")
+        if getattr(self, "reward_scale") not in ("returns", "none"):
+            raise ValueError(f"reward_scale must be 'returns' or 'none', got {getattr(self, 'reward_scale')!r}")
+
+
+@dataclass(frozen=True)
+class IQLConfig(_Shared):
+    """IQL's settings for MuJoCo locomotion (its code's ``configs/mujoco_config.py``; OTR trains with them); the
+    actor's learning rate decays to 0 on a cosine over the run."""
+
     expectile: float = 0.7
     """tau of the value's expectile regression (0.5: the mean; towards 1: the max)"""
     temperature: float = 3.0
@@ -66,23 +78,18 @@ class IQLConfig:
     """``returns``: rewards times 1000 / (max - min episode return) of the dataset, IQL's and OTR's rule for
     locomotion; ``none``: as labelled"""
 
+    POSITIVE = (*_Shared.POSITIVE, "temperature")
+
     def __post_init__(self) -> None:
-        _check_positive(self, ("hidden_dim", "lr", "batch_size", "tau", "temperature"))
-        if not 0 < self.discount < 1 or not 0 < self.expectile < 1:
-            raise ValueError(f"IQL's discount and expectile must lie in (0, 1), got {self.discount}, {self.expectile}")
-        if self.reward_scale not in ("returns", "none"):
-            raise ValueError(f"reward_scale must be 'returns' or 'none', got {self.reward_scale!r}")
+        super().__post_init__()
+        if not 0 < self.expectile < 1:
+            raise ValueError(f"IQL's expectile must lie in (0, 1), got {self.expectile}")
 
 
 @dataclass(frozen=True)
-class TD3BCConfig:
+class TD3BCConfig(_Shared):
     """TD3+BC's settings (its code's defaults)."""
 
-    hidden_dim: int = 256
-    lr: float = 3e-4
-    batch_size: int = 256
-    discount: float = 0.99
-    tau: float = 0.005
     alpha: float = 2.5
     """lambda = alpha / mean |Q| weighs Q against behaviour cloning"""
     policy_noise: float = 0.2
@@ -92,14 +99,12 @@ class TD3BCConfig:
     reward_scale: str = "none"
     """as `IQLConfig.reward_scale` (TD3+BC's code leaves rewards as they are)"""
 
+    POSITIVE = (*_Shared.POSITIVE, "alpha", "policy_delay")
+
     def __post_init__(self) -> None:
-        _check_positive(self, ("hidden_dim", "lr", "batch_size", "tau", "alpha", "policy_delay"))
-        if not 0 < self.discount < 1:
-            raise ValueError(f"TD3+BC's discount must lie in (0, 1), got {self.discount}")
+        super().__post_init__()
         if self.policy_noise < 0 or self.noise_clip < 0:
             raise ValueError("policy_noise and noise_clip must be >= 0")
-        if self.reward_scale not in ("returns", "none"):
-            raise ValueError(f"reward_scale must be 'returns' or 'none', got {self.reward_scale!r}")
 
 
 CONFIGS: dict[str, type] = {"iql": IQLConfig, "td3bc": TD3BCConfig}
