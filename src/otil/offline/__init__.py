@@ -8,7 +8,10 @@
     otil offline --dataset datasets/walker/medium_replay_otr.hdf5 --out runs/walker_otr_iql
 """
 
-from otil.offline.datasets import DatasetError, Episode
+from otil.offline.datasets import DatasetError, Episode, read_dataset
 from otil.offline.label import label_dataset
+from otil.offline.make import make_suite, mix_datasets, policy_dataset, replay_dataset
+from otil.offline.run import offline
 
-__all__ = ["DatasetError", "Episode", "label_dataset"]
+__all__ = ["DatasetError", "Episode", "label_dataset", "make_suite", "mix_datasets", "offline", "policy_dataset",
+           "read_dataset", "replay_dataset"]
