@@ -37,6 +37,11 @@ def test_a_policy_dataset_holds_the_agents_episodes_with_true_rewards(tmp_path):
         np.testing.assert_array_equal(e.infos["true_reward"], e.rewards)
         assert not e.terminated and np.all(np.abs(e.actions) <= 1)
     assert res["mean_return"] > 700  # the expert's (about 860), its stochastic policy included
+    from otil.data.shipped import SHIPPED_DEMOS
+    from otil.offline import label_dataset
+
+    label_dataset(out, demos=SHIPPED_DEMOS, out=str(tmp_path / "otr.hdf5"), progress=False)  # an otil file labels
+    assert read_hdf5(str(tmp_path / "otr.hdf5"))[1]["action_repeat"] == 2
     det = str(tmp_path / "n.hdf5")
     policy_dataset(run=EXPERT, out=det, episodes=1, noise=0.0, progress=False)
     again = str(tmp_path / "n2.hdf5")

@@ -59,7 +59,8 @@ def read_hdf5(path: str) -> tuple[list[Episode], dict[str, Any]]:
         tout = np.asarray(f["timeouts"], bool) if "timeouts" in f else np.zeros(n, bool)
         nxt = np.asarray(f["next_observations"]) if "next_observations" in f else None
         extra = {k: np.asarray(v) for k, v in f["infos"].items()} if "infos" in f else {}
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
+                 for k, v in f.attrs.items()}  # plain Python values: they go into JSON records
     if not (len(obs) == len(act) == n == len(term) == len(tout)) or (nxt is not None and len(nxt) != n):
         raise DatasetError(f"{path}: observations, actions, rewards, terminals and timeouts differ in length")
     ends = np.flatnonzero(term | tout)
