@@ -129,7 +129,7 @@ def test_minari_copies_carry_their_environment_through_labelling_to_offline(tmp_
     assert s["updates"] == 4
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["args"]["env_id"] == "dmc:cartpole_swingup" and cfg["dataset"]["minari_id"] == "otiltest/cartpole/expert-otr-v0"
-    assert cfg["dataset"]["label"]["preset"] == "otr"
+    assert cfg["dataset"]["label"]["preset"] == "otr" and cfg["method"] == "td3bc on otr (10 demos)"
     with pytest.raises(DatasetError, match="exists"):
         policy_dataset(run=EXPERT, out=str(tmp_path / "e2.hdf5"), episodes=1, progress=False,
                        minari_id="otiltest/cartpole/expert-v0")

@@ -64,10 +64,28 @@ def test_a_run_writes_otil_trains_files_and_evaluates_in_the_environment(tmp_pat
     from otil.experiments.runs import find_runs
 
     (run,) = find_runs([str(out)])
-    assert run.method == "td3bc offline" and list(run.frames) == [0, 10, 20, 30]
+    assert run.method == "td3bc on the file's rewards" and list(run.frames) == [0, 10, 20, 30]
     from otil.experiments.plots import curves_figure
 
     assert run.x_unit == "gradient updates" and curves_figure([run]).axes[0].get_xlabel() == "gradient updates"
+
+
+def test_runs_are_named_by_the_rewards_they_learnt_from(tmp_path):
+    from otil.data import load_demos
+    from otil.data.shipped import SHIPPED_DEMOS
+    from otil.offline import label_dataset
+
+    _dataset(str(tmp_path / "raw.hdf5"))
+    label_dataset(str(tmp_path / "raw.hdf5"), demos=SHIPPED_DEMOS, out=str(tmp_path / "d.hdf5"),
+                  overrides={"num_demos": 1}, progress=False)
+    _run(tmp_path, updates=2, eval_every=2)
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["method"] == "td3bc on otr (1 demo)"
+    assert cfg["demos"]["mean_return"] == pytest.approx(float(load_demos(SHIPPED_DEMOS).returns[0]))
+    from otil.experiments.runs import find_runs
+
+    (run,) = find_runs([str(tmp_path / "run")])
+    assert run.expert_return == pytest.approx(cfg["demos"]["mean_return"]) and run.score(run.final) is not None
 
 
 def test_learning_uses_the_labels_never_the_true_rewards(tmp_path):

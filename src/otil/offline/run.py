@@ -192,9 +192,10 @@ def offline(*, dataset: str, out: str, algo: str = "iql", env_id: str | None = N
     with claim(out):
         if not resume:
             prepare_new(out, overwrite=overwrite, command="offline")
+            label = _label_of(dataset)
             write_json(os.path.join(out, "config.json"), {
-                "otil_version": __version__, "command": "offline", "method": f"{algo} offline",
-                "x_unit": X_UNIT,
+                "otil_version": __version__, "command": "offline", "method": method_name(algo, label),
+                "x_unit": X_UNIT, "demos": _demos_of(label),
                 "args": {"dataset": dataset, "algo": algo, "env_id": env_id,
                          "action_repeat": int(getattr(env, "action_repeat", 1)), "updates": updates,
                          "eval_every": eval_every, "eval_episodes": eval_episodes,
@@ -204,7 +205,7 @@ def offline(*, dataset: str, out: str, algo: str = "iql", env_id: str | None = N
                 "dataset": {**dataset_identity(dataset), "episodes": len(episodes), "transitions": len(data),
                             "mean_return": float(data.returns.mean()),
                             "mean_true_return": None if data.true_returns is None else float(data.true_returns.mean()),
-                            "reward_scale": data.reward_scale, "label": _label_of(dataset)},
+                            "reward_scale": data.reward_scale, "label": label},
                 "provenance": provenance()})
         elif updates != saved["args"]["updates"]:  # a budget raised on resume: the config says the new one
             saved["args"]["updates"] = updates
@@ -213,6 +214,7 @@ def offline(*, dataset: str, out: str, algo: str = "iql", env_id: str | None = N
 
 
 def _label_of(dataset: str) -> dict[str, Any] | None:
+    """What labelled ``dataset`` (`otil.offline.label.label_record`: preset, overrides, demos), or None."""
     from otil.offline.label import label_record
 
     try:
@@ -220,6 +222,28 @@ def _label_of(dataset: str) -> dict[str, Any] | None:
     except DatasetError:
         return None
     return None if rec is None else {k: rec.get(k) for k in ("preset", "overrides", "demos")}
+
+
+def method_name(algo: str, label: dict[str, Any] | None) -> str:
+    """How `otil report` names a run: the learner and the rewards it learnt from, e.g. ``iql on otr (1 demo)``
+    or ``iql on the file's rewards``; runs on two labellings are two curves, never one."""
+    if label is None:
+        return f"{algo} on the file's rewards"
+    n = (label.get("overrides") or {}).get("num_demos") or (label.get("demos") or {}).get("num_demos")
+    rest = ",".join(f"{k}={v}" for k, v in sorted((label.get("overrides") or {}).items()) if k != "num_demos")
+    return f"{algo} on {label.get('preset')}{' ' + rest if rest else ''} ({n} demo{'s' if n != 1 else ''})"
+
+
+def _demos_of(label: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The demonstrations a labelled dataset was scored against, as a run records its demos (their mean return
+    is the demonstrator's, for normalised scores; their sha256 keeps runs on two demo sets apart)."""
+    if label is None or not label.get("demos"):
+        return None
+    d = label["demos"]
+    n = (label.get("overrides") or {}).get("num_demos") or d.get("num_demos")
+    returns = (d.get("returns") or [])[:n]
+    return {"path": d.get("path"), "sha256": d.get("sha256"), "num_demos": n,
+            "mean_return": float(sum(returns) / len(returns)) if returns else None}
 
 
 def _train(*, data: OfflineData, learner: OfflineLearner, env: Any, loop: OfflineLoopConfig, out: str, resume: bool,
