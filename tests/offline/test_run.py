@@ -199,6 +199,9 @@ def test_otil_offline_on_the_command_line(tmp_path, capsys):
     assert "iql has no setting alpha" in capsys.readouterr().err
     assert main(["offline", "--resume", str(tmp_path / "cli"), "--updates", "30", "--no-progress"]) == 0
     assert os.path.exists(tmp_path / "cli" / "agent.pt")
+    capsys.readouterr()
+    assert main(["eval", "--run", str(tmp_path / "cli"), "--episodes", "1"]) == 0  # otil eval reads offline runs
+    assert "dmc:cartpole_swingup: true return" in capsys.readouterr().out
 
 
 @pytest.mark.slow

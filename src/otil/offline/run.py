@@ -344,6 +344,25 @@ def _train(*, data: OfflineData, learner: OfflineLearner, env: Any, loop: Offlin
     return summary
 
 
+def load_offline(run_dir: str, cfg: dict[str, Any], *, device: str = "cpu", seed: int = 0
+                 ) -> tuple[OfflineLearner, Any, dict[str, Any]]:
+    """(learner, evaluation environment, config) of a finished offline run (`otil eval` reads it through
+    `otil.train.saved.load_run`); ``agent.pt`` is read with ``weights_only``."""
+    from otil.envs import make
+
+    a = cfg["args"]
+    env = make(a["env_id"], obs="states", seed=seed,
+               **({"action_repeat": int(a["action_repeat"])} if a["env_id"].startswith("dmc:") else {}))
+    path = os.path.join(run_dir, "agent.pt")
+    with ckpt.readable(path):
+        state = ckpt.load(path, map_location=device)
+    learner = OfflineLearner(algo=a["algo"], obs_dim=int(env.observation_space.shape[0]),
+                             action_dim=int(env.action_space.shape[0]), config=make_config(a["algo"], a["agent_overrides"]),
+                             total_updates=a["updates"], device=device)
+    learner.load_state_dict(state)
+    return learner, env, cfg
+
+
 def resume_offline(run_dir: str, *, updates: int | None = None, progress: bool | str = LINES) -> dict[str, Any]:
     """Continue an interrupted (or extend a finished) offline run."""
     with open(os.path.join(run_dir, "config.json")) as f:

@@ -33,6 +33,10 @@ def load_run(run_dir: str, *, device: str = "cpu", seed: int = 0) -> tuple[Any, 
                                     "(an interrupted one continues with --resume)")
     with open(os.path.join(run_dir, "config.json")) as f:
         cfg = json.load(f)
+    if cfg.get("command") == "offline":  # an offline learner (otil.offline sits above train: imported here only)
+        from otil.offline.run import load_offline
+
+        return load_offline(run_dir, cfg, device=device, seed=seed)
     args = cfg["args"]
     _, env, agent, _, _, _ = build(env_id=args["env_id"], obs=cfg.get("obs") or args.get("obs"), frames=1000,
                                    seed=seed, device=device, agent_overrides=cfg["agent_config"],
