@@ -59,8 +59,7 @@ def read_hdf5(path: str) -> tuple[list[Episode], dict[str, Any]]:
         tout = np.asarray(f["timeouts"], bool) if "timeouts" in f else np.zeros(n, bool)
         nxt = np.asarray(f["next_observations"]) if "next_observations" in f else None
         extra = {k: np.asarray(v) for k, v in f["infos"].items()} if "infos" in f else {}
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
-                 for k, v in f.attrs.items()}  # plain Python values: they go into JSON records
+        attrs = _plain_attrs(f)
     if not (len(obs) == len(act) == n == len(term) == len(tout)) or (nxt is not None and len(nxt) != n):
         raise DatasetError(f"{path}: observations, actions, rewards, terminals and timeouts differ in length")
     ends = np.flatnonzero(term | tout)
@@ -83,6 +82,22 @@ def read_hdf5(path: str) -> tuple[list[Episode], dict[str, Any]]:
     if not episodes:
         raise DatasetError(f"{path} holds no complete episode")
     return episodes, attrs
+
+
+def _plain_attrs(f: Any) -> dict[str, Any]:
+    """An open HDF5 file's attributes as plain Python values (they go into JSON records)."""
+    return {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
+            for k, v in f.attrs.items()}
+
+
+def read_hdf5_attrs(path: str) -> dict[str, Any]:
+    """The attributes of an HDF5 dataset alone (``otil_label``, ``env_id``, ...), without reading its arrays."""
+    import h5py
+
+    if not os.path.isfile(path):
+        raise DatasetError(f"no dataset file at {path}")
+    with h5py.File(path, "r") as f:
+        return _plain_attrs(f)
 
 
 def write_hdf5(path: str, episodes: list[Episode], *, attrs: dict[str, Any]) -> None:

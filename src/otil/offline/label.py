@@ -25,8 +25,8 @@ import numpy as np
 from otil import __version__
 from otil.data import load_demos
 from otil.data.demos import file_sha256
-from otil.offline.datasets import (LABEL_TAG, DatasetError, hdf5_meta, is_hdf5, minari_meta, read_hdf5, read_minari,
-                                   write_hdf5, write_minari)
+from otil.offline.datasets import (LABEL_TAG, DatasetError, hdf5_meta, is_hdf5, minari_meta, read_hdf5, read_hdf5_attrs,
+                                   read_minari, write_hdf5, write_minari)
 
 
 def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", overrides: dict[str, Any] | None = None,
@@ -93,9 +93,13 @@ def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", ove
 
 def label_record(out: str) -> dict[str, Any] | None:
     """What labelled the dataset ``out`` (None for a dataset otil did not label)."""
-    if is_hdf5(out):
-        _, attrs = read_hdf5(out)
+    if is_hdf5(out):  # the attributes alone: a run's start reads its dataset once, not twice
+        attrs = read_hdf5_attrs(out)
         return json.loads(attrs["otil_label"]) if "otil_label" in attrs else None
-    _, ds = read_minari(out)
-    desc = ds.storage.metadata.get("description") or ""
+    import minari
+
+    try:
+        desc = minari.load_dataset(out).storage.metadata.get("description") or ""
+    except Exception as exc:  # noqa: BLE001 - minari raises several kinds for a missing dataset
+        raise DatasetError(f"no local Minari dataset {out!r} ({exc})") from exc
     return json.loads(desc[len(LABEL_TAG):]) if desc.startswith(LABEL_TAG) else None

@@ -209,12 +209,9 @@ class OfflineLearner:
             self.loss = objectives.IQLLoss(self.actor, q, value, num_qvalue_nets=2, loss_function="l2",
                                            temperature=config.temperature, expectile=config.expectile,
                                            deactivate_vmap=True)
-            self.loss.make_value_estimator(gamma=config.discount)
             self._policy = body.module
-            loss = self.loss
-            self.opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=config.lr)
-            self.opt_critic = torch.optim.Adam([*loss.qvalue_network_params.flatten_keys().values(),
-                                                *loss.value_network_params.flatten_keys().values()], lr=config.lr)
+            critic_params = [*self.loss.qvalue_network_params.flatten_keys().values(),
+                             *self.loss.value_network_params.flatten_keys().values()]
         else:
             from torchrl.data import Bounded
 
@@ -224,11 +221,11 @@ class OfflineLearner:
             self.loss = objectives.TD3BCLoss(self.actor, q, action_spec=spec, num_qvalue_nets=2, loss_function="l2",
                                              policy_noise=config.policy_noise, noise_clip=config.noise_clip,
                                              alpha=config.alpha, deactivate_vmap=True)
-            self.loss.make_value_estimator(gamma=config.discount)
             self._policy = self.actor.module
-            loss = self.loss
-            self.opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=config.lr)
-            self.opt_critic = torch.optim.Adam(loss.qvalue_network_params.flatten_keys().values(), lr=config.lr)
+            critic_params = list(self.loss.qvalue_network_params.flatten_keys().values())
+        self.loss.make_value_estimator(gamma=config.discount)
+        self.opt_actor = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=config.lr)
+        self.opt_critic = torch.optim.Adam(critic_params, lr=config.lr)
         self.target = objectives.SoftUpdate(self.loss, tau=config.tau)
         self.loss.to(self.device)
 

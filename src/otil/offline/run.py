@@ -229,9 +229,14 @@ def method_name(algo: str, label: dict[str, Any] | None) -> str:
     or ``iql on the file's rewards``; runs on two labellings are two curves, never one."""
     if label is None:
         return f"{algo} on the file's rewards"
-    n = (label.get("overrides") or {}).get("num_demos") or (label.get("demos") or {}).get("num_demos")
+    n = _num_demos(label)
     rest = ",".join(f"{k}={v}" for k, v in sorted((label.get("overrides") or {}).items()) if k != "num_demos")
     return f"{algo} on {label.get('preset')}{' ' + rest if rest else ''} ({n} demo{'s' if n != 1 else ''})"
+
+
+def _num_demos(label: dict[str, Any]) -> int | None:
+    """How many demos labelled the file: a ``num_demos`` override, else every demo of the set."""
+    return (label.get("overrides") or {}).get("num_demos") or (label.get("demos") or {}).get("num_demos")
 
 
 def _demos_of(label: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -240,7 +245,7 @@ def _demos_of(label: dict[str, Any] | None) -> dict[str, Any] | None:
     if label is None or not label.get("demos"):
         return None
     d = label["demos"]
-    n = (label.get("overrides") or {}).get("num_demos") or d.get("num_demos")
+    n = _num_demos(label)
     returns = (d.get("returns") or [])[:n]
     return {"path": d.get("path"), "sha256": d.get("sha256"), "num_demos": n,
             "mean_return": float(sum(returns) / len(returns)) if returns else None}
