@@ -117,3 +117,16 @@ def test_floored_logsumexp_matches_torch_far_below_zero(rng, dim):
     assert torch.equal(torch.isinf(got), torch.isinf(want)) and bool(torch.isinf(want).any())
     fin = torch.isfinite(want)
     torch.testing.assert_close(got[fin], want[fin], rtol=1e-6, atol=1e-5)
+
+
+def test_out_receives_the_plan_and_a_wrong_out_is_refused(rng):
+    C = torch.tensor(rng.uniform(0, 2, size=(3, 40, 30)), dtype=torch.float32)
+    want = sinkhorn(C, eps=0.01)
+    out = torch.full_like(C, float("nan"))
+    got = sinkhorn(C, eps=0.01, out=out)
+    assert got.data_ptr() == out.data_ptr()
+    torch.testing.assert_close(got, want, atol=0, rtol=0)
+    for bad in (torch.empty(3, 40, 29), torch.empty(3, 40, 30, dtype=torch.float64),
+                torch.empty(3, 30, 40).transpose(-1, -2), C):
+        with pytest.raises(OTInputError, match="out must be"):
+            sinkhorn(C, eps=0.01, out=bad)

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from otil.rewards import aggregate, concat_demos, cosine, euclidean, sqeuclidean, squash
+from otil.rewards.costs import COSTS
 
 
 def test_costs_match_direct_formulas(rng):
@@ -55,3 +56,12 @@ def test_concat_subsamples_each_demo():
     demos = [np.arange(10)[:, None] + 100 * i for i in range(3)]
     out = concat_demos(demos, stride=3)
     assert out[:, 0].tolist() == [0, 3, 6, 9, 100, 103, 106, 109, 200, 203, 206, 209]
+
+
+@pytest.mark.parametrize("name", sorted(COSTS))
+def test_costs_write_into_out(name):
+    x, y = torch.randn(1, 7, 3), torch.randn(4, 5, 3)
+    out = torch.full((4, 7, 5), float("nan"))
+    got = COSTS[name](x, y, out=out)
+    assert got.data_ptr() == out.data_ptr()
+    torch.testing.assert_close(got, COSTS[name](x, y))

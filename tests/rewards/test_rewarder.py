@@ -123,6 +123,43 @@ def test_batched_solve_equals_one_rewarder_per_demo(demos):
     np.testing.assert_allclose(both.last_info["costs"], [-s.sum() / 10 for s in singles], rtol=1e-3)
 
 
+# a Sinkhorn batch runs until its slowest element converges, a lone demo stops at its own tolerance: tight here
+@pytest.mark.parametrize("kw", [{"eps": 0.05, "tol": 1e-6}, {"solver": "emd"}, {"mask": "band", "mask_width": 5, "eps": 0.05,
+                                "tol": 1e-6}, {"preset": "temporal_ot"}, {"solver": "dtw"}])
+def test_cpu_chunks_of_demos_equal_one_batch(kw, demos, monkeypatch):
+    """On a CPU the rewarder solves the demos in chunks that fit in cache: any chunking gives one batch's rewards."""
+    import otil.rewards.rewarder as rewarder_module
+
+    kw = dict(kw)
+    preset = kw.pop("preset", "otil")
+    episodes = [smooth_traj(50, 6, 9 + e) for e in range(3)]
+    results = {}
+    for chunk_bytes in (1, 2 * 50 * 69 * 4, 1 << 40):  # one demo, two demos (the last chunk holds one), all
+        monkeypatch.setattr(rewarder_module, "_CHUNK_BYTES", chunk_bytes)
+        r = make_rewarder(preset, demos, **kw)
+        calls = [r(e) for e in episodes]
+        info = r.last_info
+        batched = make_rewarder(preset, demos, **kw).rewards(episodes)  # the several-episode batch, in chunks too
+        results[chunk_bytes] = (calls, batched, info)
+    (c0, b0, i0), *rest = results.values()
+    for c, b, i in rest:
+        np.testing.assert_allclose(np.array(c), np.array(c0), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(np.array(b), np.array(b0), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(i["costs"], i0["costs"], rtol=1e-5)
+        assert i["chosen"] == i0["chosen"] and i["converged"] == i0["converged"]
+    np.testing.assert_allclose(np.array(b0), np.array(c0), rtol=1e-4, atol=1e-6)
+
+
+def test_cpu_buffers_are_kept_between_calls(demos):
+    r = make_rewarder("otil", demos)
+    r(smooth_traj(50, 6, 9))
+    ptrs = [t.data_ptr() for t in r._work]
+    r(smooth_traj(50, 6, 10))
+    assert [t.data_ptr() for t in r._work] == ptrs
+    r(smooth_traj(40, 6, 10))  # another length: new buffers of its size
+    assert r._work[0].shape[1] == 40
+
+
 def test_demos_of_different_lengths_are_padded_without_mass(demos):
     agent = smooth_traj(40, 6, 9)
     r = make_rewarder("otil", demos, preprocessor="identity", solver="emd", aggregate="mean")

@@ -86,6 +86,17 @@ def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, blocked: Tensor 
     X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps).clamp_(min=_LOG_FLOOR)
     if blocked is not None:
         X.masked_fill_(blocked, -math.inf)
+    return _exp_(X)
+
+
+def _exp_(X: Tensor) -> Tensor:
+    """exp in place. On CPU through NumPy, whose float32 exp is about 2x torch's here: measured on a
+    500 x 500 kernel (arguments in [-60, 0], one thread, 2-core AMD EPYC), the c-transform kernel took
+    0.46 ms with torch's exp and 0.32 ms with NumPy's; results agree to 1 ulp."""
+    if X.device.type == "cpu" and X.dtype in (torch.float32, torch.float64) and X.is_contiguous():
+        x = X.numpy()
+        np.exp(x, out=x)
+        return X
     return X.exp_()
 
 
@@ -127,18 +138,20 @@ def _safe_log(w: Tensor) -> Tensor:
     return torch.where(w > 0, w, torch.ones_like(w)).log().masked_fill(w <= 0, -math.inf)
 
 
-def _scaling_block(xp, K, a, b, keep_r, keep_c, u, v, w: float, steps: int, mv, mvT):
-    """``steps`` over-relaxed Sinkhorn iterations on a fixed stabilised kernel K, from scalings u, v.
+def _scaling_block(xp, K, a, b, keep_r, keep_c, u, v, Kv, w: float, steps: int, mv, mvT):
+    """``steps`` over-relaxed Sinkhorn iterations on a fixed stabilised kernel K, from scalings u, v and Kv = K v.
 
     Written once for NumPy (CPU) and torch (accelerators): ``xp`` is the array
     module, ``mv`` / ``mvT`` the batched products. Padded rows / columns have
     all-zero kernel rows / columns, so their scaling (0 / 0) is reset to 1 by
     ``where`` and they move no mass (``keep_r`` / ``keep_c`` are None when there is
-    no padding). Returns new u, v (the inputs are not modified) and K^T u.
+    no padding). Returns new u, v (the inputs are not modified), K^T u and K v of them: the plan
+    diag(u) K diag(v) has the row sums u * (K v) and the column sums v * (K^T u), so the convergence
+    check needs no product of its own, and the next block starts from K v (two products per iteration).
     """
     Ktu = None
     for _ in range(steps):
-        un = a / mv(K, v)
+        un = a / Kv
         u = un if w == 1.0 else un * (u / un) ** (1.0 - w)  # = un^w u^(1-w), one power
         if keep_r is not None:
             u = xp.where(keep_r, u, 1.0)
@@ -147,7 +160,8 @@ def _scaling_block(xp, K, a, b, keep_r, keep_c, u, v, w: float, steps: int, mv, 
         v = vn if w == 1.0 else vn * (v / vn) ** (1.0 - w)
         if keep_c is not None:
             v = xp.where(keep_c, v, 1.0)
-    return u, v, Ktu
+        Kv = mv(K, v)
+    return u, v, Ktu, Kv
 
 
 def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, blocked: Tensor | None,
@@ -176,7 +190,7 @@ def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, b
     S.add_(beta.unsqueeze(-2))
     # the clamp lifts -inf (padding, blocked) to the floor: those entries are zeroed again after the exp
     zero = torch.isneginf(S) if (blocked is not None or not bool(keep_r.all() and keep_c.all())) else None
-    S.clamp_(min=_LOG_FLOOR).exp_()
+    _exp_(S.clamp_(min=_LOG_FLOOR))
     if zero is not None:
         S.masked_fill_(zero, 0.0)
     return alpha, beta, S
@@ -191,10 +205,9 @@ def _solve(
     ``blocked``: None, or a boolean (B, n, m), True where the plan must be exactly 0 (a mask's False).
     ``out``: a (B, n, m) tensor the plan may be built in (the returned plan is then usually ``out``).
     """
-    la, lb = _safe_log(a), _safe_log(b)
     keep_r, keep_c = a > 0, b > 0
     if method == "log":
-        return _solve_log(C, a, b, la, lb, keep_r, keep_c, eps=eps, max_iter=max_iter, tol=tol,
+        return _solve_log(C, a, b, _safe_log(a), _safe_log(b), keep_r, keep_c, eps=eps, max_iter=max_iter, tol=tol,
                           check_every=check_every, blocked=blocked)
     cpu = C.device.type == "cpu"
     if cpu:
@@ -212,10 +225,12 @@ def _solve(
     # The kernel and the scalings u, v, with the plan diag(u) K diag(v). The scalings are absorbed into the
     # potentials and K (three passes over K) only when they have grown large (_ABSORB, _GAUGE), not after
     # every block: profiled, absorbing after every block (and the rebuilds it led to) took about a sixth of
-    # an otil states reward.
+    # an otil states reward. Every check below works on the scalings' extremes (one scalar per problem), not
+    # on their logarithms: a block's bookkeeping is a handful of small operations.
     alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
     Kx = K.numpy() if cpu else K
     u, v = xp.ones_like(a_x), xp.ones_like(b_x)
+    Kv = mv(Kx, v)
     drift = 0.0  # scalings absorbed in place since K was built from the potentials
     it = 0
     w = float(omega)
@@ -226,24 +241,27 @@ def _solve(
         it += steps
         # Overflow inside a diverging block is detected below and rolled back.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            un, vn, Ktu = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, u, v, w, steps, mv, mvT)
-            # marginals of diag(u) K diag(v): columns from the last products for free, rows for one product
-            rows, cols = un * mv(Kx, vn), vn * Ktu
-            err_x = xp.abs(rows - a_x).sum(-1) + xp.abs(cols - b_x).sum(-1)  # padding: 0 - 0
-            ok = bool(xp.isfinite(err_x).all()) and bool((un > 0).all() and (vn > 0).all())
+            un, vn, Ktu, Kvn = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, u, v, Kv, w, steps, mv, mvT)
+            err_x = xp.abs(un * Kvn - a_x).sum(-1) + xp.abs(vn * Ktu - b_x).sum(-1)  # padding: 0 - 0
+            umax, vmax = xp.amax(un, -1), xp.amax(vn, -1)
+            umin, vmin = xp.amin(un, -1), xp.amin(vn, -1)
+            ok = bool(xp.isfinite(err_x).all()) and bool(umin.min() > 0) and bool(vmin.min() > 0)
         block_err = float(err_x.max()) if ok else math.inf
         if ok and not (w > 1.0 and block_err > prev_err):
-            u, v, err = un, vn, as_t(err_x)
-            lu, lv = xp.log(u), xp.log(v)
-            # u c, v / c is the same plan: balance the two so that neither drifts towards overflow
-            c = (xp.amax(lu, -1) - xp.amax(lv, -1)) / 2.0
-            u, v = u * xp.exp(-c)[..., None], v * xp.exp(c)[..., None]
-            lu, lv = lu - c[..., None], lv + c[..., None]
+            u, v, Kv, err = un, vn, Kvn, as_t(err_x)
+            # u c, v / c is the same plan: balance the two (their largest entries equal) so that neither drifts
+            # towards overflow; K v scales with v
+            lumax, lvmax, lumin = xp.log(umax), xp.log(vmax), xp.log(umin)
+            c = (lumax - lvmax) / 2.0
+            s = xp.exp(c)[..., None]
+            u, v, Kv = u / s, v * s, Kv * s
             # An entry held at the floor stands for one below it; scaled by u_i v_j it stays below
-            # floor * e^(max lu + max lv) in the plan: that growth, not the gauge, is what must stay small.
-            grow = float((xp.amax(lu, -1) + xp.amax(lv, -1)).max())
-            if grow > _ABSORB or float(xp.abs(lu).max()) > _GAUGE:  # absorb: potentials, K in place or rebuilt
-                alpha, beta = alpha + as_t(lu), beta + as_t(lv)
+            # floor * e^(max log u + max log v) in the plan (the same before and after balancing): that growth,
+            # not the gauge, is what must stay small.
+            grow = float((lumax + lvmax).max())
+            gauge = float(xp.maximum(lumax - c, c - lumin).max())  # the balanced log u's largest magnitude
+            if grow > _ABSORB or gauge > _GAUGE:  # absorb: potentials, K in place or rebuilt
+                alpha, beta = alpha + as_t(xp.log(u)), beta + as_t(xp.log(v))
                 drift += max(grow, 0.0)
                 if drift < _REBUILD:
                     K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))
@@ -254,17 +272,20 @@ def _solve(
                     drift = 0.0
                 Kx = K.numpy() if cpu else K
                 u, v = xp.ones_like(a_x), xp.ones_like(b_x)
+                Kv = mv(Kx, v)
         elif w > 1.0:
-            # Roll the block back (u, v and K are untouched), relax omega.
+            # Roll the block back (u, v, K v and K are untouched), relax omega.
             w = 1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0
             continue
         else:  # plain Sinkhorn failed in float arithmetic: log-domain steps from the last good potentials
+            la, lb = _safe_log(a), _safe_log(b)
             alpha, beta = alpha + as_t(xp.log(u)), beta + as_t(xp.log(v))
             for _ in range(steps):
                 alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
             K = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
             Kx = K.numpy() if cpu else K
             u, v, drift = xp.ones_like(a_x), xp.ones_like(b_x), 0.0
+            Kv = mv(Kx, v)
             err = marginal_error(K, a, b)
         prev_err = float(err.max())
         if prev_err < tol:
@@ -326,14 +347,14 @@ def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
     method: Literal["stabilized", "log"] = ..., return_info: Literal[False] = ..., warn: bool = ...,
-    mask: Tensor | None = ...,
+    mask: Tensor | None = ..., out: Tensor | None = ...,
 ) -> Tensor: ...
 @overload
 def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
     method: Literal["stabilized", "log"] = ..., return_info: Literal[True], warn: bool = ...,
-    mask: Tensor | None = ...,
+    mask: Tensor | None = ..., out: Tensor | None = ...,
 ) -> tuple[Tensor, SolverInfo]: ...
 
 
@@ -352,6 +373,7 @@ def sinkhorn(
     return_info: bool = False,
     warn: bool = True,
     mask: Tensor | None = None,
+    out: Tensor | None = None,
 ) -> Tensor | tuple[Tensor, SolverInfo]:
     """Entropic OT plan of Eq. (11) for a batch of cost matrices.
 
@@ -375,6 +397,9 @@ def sinkhorn(
             plans supported on the mask (TemporalOT's masked OT, Fu et al. 2024;
             see [`otil.ot.masks`][otil.ot.masks]). Every row and column with mass needs an
             allowed entry.
+        out: optional contiguous tensor of ``C``'s shape, dtype and device that the plan is written into
+            other than ``C`` (a caller solving in a loop reuses one buffer: on a CPU, fresh memory costs a page fault per
+            4 KiB on first touch, measured at about a fifth of an otil states reward).
 
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).
@@ -399,7 +424,14 @@ def sinkhorn(
     # Measured (10 x 500 x 500 float32, 2-core EPYC, 1 MiB L2): 3x faster
     # than interleaving all demos per iteration. Accelerators take the batch at once.
     chunk = max(1, _L2_BYTES // (n * m * Cb.element_size())) if Cb.device.type == "cpu" else B
-    P = torch.empty_like(Cb)
+    if out is None:
+        P = torch.empty_like(Cb)
+    elif not (isinstance(out, Tensor) and out.shape == C.shape and out.dtype == C.dtype and out.device == C.device
+              and out.is_contiguous() and out.data_ptr() != C.data_ptr()):
+        raise OTInputError(f"out must be a contiguous tensor of C's shape {tuple(C.shape)}, dtype {C.dtype} and "
+                           f"device {C.device}, other than C")
+    else:
+        P = out.view(Cb.shape)
     err = torch.empty(B, dtype=Cb.dtype, device=Cb.device)
     it = 0
     for s in range(0, B, chunk):

@@ -49,6 +49,8 @@ from otil.rewards.normalize import REWARD_NORMS, RewardNormalizer
 from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocessor
 from otil.rewards.squash import SQUASHES, squash
 
+_CHUNK_BYTES = 1 << 20  # a CPU chunk's (n, M) float32 costs fit in this (L2 of the machines measured)
+
 
 class Rewarder:
     """Turns an agent trajectory into one OT pseudo-reward per observation.
@@ -112,6 +114,7 @@ class Rewarder:
         self.normalizer = RewardNormalizer(config.reward_norm)
         self._context: Tensor | None = None  # (K, N, M, k): the demos' forward-shifted copies
         self._band: tuple[int, Tensor] | None = None  # (agent length, (N, n, M) band mask)
+        self._work: tuple[Tensor, Tensor] | None = None  # a CPU chunk's cost and plan buffers, kept between calls
         self.last_info: dict[str, Any] = {}
 
     def __repr__(self) -> str:
@@ -189,11 +192,12 @@ class Rewarder:
         assert self._expert_mask is not None
         return [int(x) for x in self._expert_mask.sum(-1).tolist()]
 
-    def _cost(self, xa: Tensor, XE: Tensor) -> Tensor:
-        """C (N, n, M) of the agent against every demo: the plain cost, or TemporalOT's context cost."""
+    def _cost(self, xa: Tensor, XE: Tensor, demos: slice = slice(None), out: Tensor | None = None) -> Tensor:
+        """C (N, n, M) of the agent against the demos ``XE[demos]``: the plain cost, or TemporalOT's context cost
+        (written into ``out`` when given)."""
         cost, K = COSTS[self.config.cost], self.config.context
         if K == 1:
-            return cost(xa.unsqueeze(0), XE)
+            return cost(xa.unsqueeze(0), XE[demos], out=out)
         if self._context is None:  # the demos' shifted copies, each clipped at its own last step
             lengths = torch.tensor(self._lengths(), device=XE.device)
             j = torch.arange(XE.shape[1], device=XE.device)
@@ -201,9 +205,9 @@ class Rewarder:
             self._context = torch.stack([torch.gather(XE, 1, i.unsqueeze(-1).expand(-1, -1, XE.shape[-1])) for i in idx])
         n = xa.shape[0]
         t = torch.arange(n, device=xa.device)
-        C = cost(xa.unsqueeze(0), self._context[0])
+        C = cost(xa.unsqueeze(0), self._context[0, demos], out=out)
         for s in range(1, K):
-            C.add_(cost(xa[(t + s).clamp(max=n - 1)].unsqueeze(0), self._context[s]))
+            C.add_(cost(xa[(t + s).clamp(max=n - 1)].unsqueeze(0), self._context[s, demos]))
         return C.div_(K)
 
     def _band_mask(self, n: int) -> Tensor | None:
@@ -214,17 +218,64 @@ class Rewarder:
                                            width=self._expert_mask.shape[-1], device=self.device))
         return self._band[1]
 
-    def _solve(self, C: Tensor, mask: Tensor, n: int) -> tuple[Tensor, Any]:
-        """The plan (N, n, M) for costs C and demo weights ``mask`` (the solver, masked or unbalanced)."""
+    def _solve(self, C: Tensor, mask: Tensor, band: Tensor | None, out: Tensor | None = None) -> tuple[Tensor, Any]:
+        """The plan (B, n, M) for costs C and demo weights ``mask`` (the solver, masked by ``band`` or unbalanced);
+        a balanced Sinkhorn writes it into ``out`` when given."""
         cfg = self.config
         kw = self._solver_kwargs(C, mask)
-        band = self._band_mask(n)
         if band is not None:
             kw["mask"] = band
         if cfg.solver == "sinkhorn" and (cfg.tau_a is not None or cfg.tau_b is not None):
             kw.update(tau_a=cfg.tau_a, tau_b=cfg.tau_b)
             return ot.sinkhorn_unbalanced(C, None, mask, return_info=True, **kw)
+        if cfg.solver == "sinkhorn" and out is not None:
+            kw["out"] = out
         return getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
+
+    def _pseudo(self, cost_of: Any, mask: Tensor, n: int, dtype: torch.dtype,
+                demo_of: Tensor | None = None) -> tuple[Tensor, Any]:
+        """Eq. (5)'s per-step pseudo-rewards -sum_j C_ij P_ij (B, n) of a linear solver, and the solve's info.
+
+        ``cost_of(sl, out)`` gives the costs (b, n, M) of the batch elements ``sl`` (written into ``out`` when
+        given, of ``dtype``); ``mask`` (B, M) holds their demo weights; ``demo_of`` (B,) the demo of each element where that
+        is not the identity (several episodes at once), for the band mask. On a CPU the batch is solved in chunks
+        whose (n, M) costs fit in L2 cache, through two chunk-sized buffers kept between calls, so that the
+        cost, the solve and the pseudo-rewards of one demo run from cache and no call touches fresh memory
+        (measured, otil preset, 10 demos x 500 steps, one thread, 2-core AMD EPYC: 47 ms per call in one
+        batch, of which page faults on the two fresh (N, n, M) tensors were 16 ms; see docs/benchmarks/rewarder.md);
+        the memory of a call is then a chunk's, not all demos'. Elsewhere, and with a relative eps (which scales
+        with the largest cost over all demos), the batch is one solve.
+        """
+        cfg = self.config
+        B, M = mask.shape
+        band = self._band_mask(n)
+        chunk, work = B, None
+        if self.device.type == "cpu" and cfg.eps_mode != "relative":
+            chunk = max(1, min(B, _CHUNK_BYTES // (n * M * 4)))
+            if self._work is None or self._work[0].shape != (chunk, n, M) or self._work[0].dtype != dtype:
+                self._work = (torch.empty(chunk, n, M, dtype=dtype), torch.empty(chunk, n, M, dtype=dtype))
+            work = self._work
+        pseudo, infos = [], []
+        for s in range(0, B, chunk):
+            sl = slice(s, min(s + chunk, B))
+            size = sl.stop - sl.start
+            C = cost_of(sl, None if work is None else work[0][:size])
+            b = None if band is None else band[sl] if demo_of is None else band[demo_of[sl]]
+            P, info = self._solve(C, mask[sl], b, out=None if work is None else work[1][:size])
+            if cfg.solver in PATH_SOLVERS:
+                P.div_(n)
+            pseudo.append(P.mul_(C).sum(-1).neg_())  # Eq. (5), in place: no third (b, n, M) tensor
+            infos.append(info)
+            del C, P
+        if len(infos) == 1:
+            return pseudo[0], infos[0]
+        info = ot.SolverInfo(
+            iterations=max(i.iterations for i in infos),
+            marginal_error=torch.cat([i.marginal_error.reshape(-1) for i in infos]),
+            converged=all(i.converged for i in infos),
+            value=torch.cat([i.value.reshape(-1) for i in infos]),
+        )
+        return torch.cat(pseudo), info
 
     def _solver_kwargs(self, C: Tensor | None = None, mask: Tensor | None = None) -> dict[str, Any]:
         c, kw = self.config, {}
@@ -284,18 +335,14 @@ class Rewarder:
         if cfg.solver in LINEAR_SOLVERS or cfg.solver == "orca":
             if xa.shape[-1] != XE.shape[-1]:
                 raise RewarderInputError(f"agent embeddings have dimension {xa.shape[-1]}, demos {XE.shape[-1]}")
-            C = self._cost(xa, XE)  # (N, n, M): every demo in one batch
             if cfg.solver == "orca":  # ORCA's reward is its ordered-coverage probability, not Eq. (5)
+                C = self._cost(xa, XE)  # (N, n, M): every demo in one batch
                 pseudo = ot.orca(C, mask, tau=1.0 if cfg.eps is None else cfg.eps).float()
                 zero = torch.zeros(C.shape[0], device=C.device)
                 info = ot.SolverInfo(iterations=n, marginal_error=zero, converged=True, value=-pseudo.sum(-1))
+                del C
             else:
-                P, info = self._solve(C, mask, n)
-                if cfg.solver in PATH_SOLVERS:
-                    P.div_(n)
-                pseudo = P.mul_(C).sum(-1).neg_()  # Eq. (5), in place: no third (N, n, M) tensor
-                del P
-            del C
+                pseudo, info = self._pseudo(lambda sl, out: self._cost(xa, XE, sl, out), mask, n, XE.dtype)
         else:
             Ca = cost(xa, xa)  # (n, n)
             if self._expert_intra is None:
@@ -372,11 +419,13 @@ class Rewarder:
         if xa.shape[-1] != XE.shape[-1]:
             raise RewarderInputError(f"agent embeddings have dimension {xa.shape[-1]}, demos {XE.shape[-1]}")
         E, n, N = xa.shape[0], xa.shape[1], XE.shape[1]
-        C = COSTS[cfg.cost](xa.unsqueeze(1), XE)  # (E, N, n, M)
-        P, info = self._solve(C.reshape(E * N, n, -1), mask.repeat(E, 1), n)
-        if cfg.solver in PATH_SOLVERS:
-            P.div_(n)
-        pseudo = P.mul_(C.reshape(E * N, n, -1)).sum(-1).neg_().reshape(E, N, n)
+        xs = xa.unsqueeze(1).expand(E, N, *xa.shape[1:]).reshape(E * N, *xa.shape[1:])  # element (e, j): episode e
+        ys = XE.reshape(E * N, *XE.shape[2:])  # against demo j
+        cost = COSTS[cfg.cost]
+        demo_of = torch.arange(E * N, device=xa.device) % N
+        pseudo, info = self._pseudo(lambda sl, out: cost(xs[sl], ys[sl], out=out), mask.repeat(E, 1), n, ys.dtype,
+                                    demo_of)
+        pseudo = pseudo.reshape(E, N, n)
         out = []
         for e in range(E):
             ot_costs = -pseudo[e].sum(-1)
