@@ -163,3 +163,5 @@ def test_a_shipped_preset_is_taken_by_name_and_a_wrong_name_lists_them():
     assert flags["agent"]["actor_pre_tanh_penalty"] == 1e-3
     with pytest.raises(FileNotFoundError, match="no such file \\(shipped presets: .*pixels-cpu"):
         load_file("pixels-gpu")
+    states = load_file("states-cpu")  # the recommended DMC states backbone: one update per agent step
+    assert states == {"hidden-dim": 256, "lr": 3e-4, "seed-frames": 4000, "agent": {"update_every": 1}}
