@@ -207,8 +207,8 @@ def _solve(
     """
     keep_r, keep_c = a > 0, b > 0
     if method == "log":
-        return _solve_log(C, a, b, _safe_log(a), _safe_log(b), keep_r, keep_c, eps=eps, max_iter=max_iter, tol=tol,
-                          check_every=check_every, blocked=blocked)
+        return _solve_log(C, a, b, _safe_log(a), _safe_log(b), keep_r, keep_c, eps=eps, max_iter=max_iter,
+                          tol=tol, check_every=check_every, blocked=blocked)
     cpu = C.device.type == "cpu"
     if cpu:
         xp, mv, mvT = np, _mv_numpy, _mvT_numpy
@@ -397,9 +397,9 @@ def sinkhorn(
             plans supported on the mask (TemporalOT's masked OT, Fu et al. 2024;
             see [`otil.ot.masks`][otil.ot.masks]). Every row and column with mass needs an
             allowed entry.
-        out: optional contiguous tensor of ``C``'s shape, dtype and device that the plan is written into
-            other than ``C`` (a caller solving in a loop reuses one buffer: on a CPU, fresh memory costs a page fault per
-            4 KiB on first touch, measured at about a fifth of an otil states reward).
+        out: optional contiguous tensor of ``C``'s shape, dtype and device, other than ``C``, that the plan
+            is written into (a caller solving in a loop reuses one buffer: on a CPU, fresh memory costs a
+            page fault per 4 KiB on first touch, measured at about a third of an otil states reward).
 
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).

@@ -129,8 +129,12 @@ class Rewarder:
 
     def solve_bytes(self, n: int) -> int:
         """About the memory one call needs for an agent trajectory of ``n`` steps: the costs, the plan and a
-        solver's scratch, (N, n, M) float32 each (the Gromov solvers add the (N, M, M) intra-demo costs)."""
+        solver's scratch, (N, n, M) float32 each (the Gromov solvers add the (N, M, M) intra-demo costs); on a
+        CPU a linear solver holds one chunk of demos at a time (`_pseudo`), so N is the chunk's."""
         N, M = len(self.demos), max(len(d) for d in self.demos)
+        cfg = self.config
+        if self.device.type == "cpu" and cfg.solver in LINEAR_SOLVERS and cfg.eps_mode != "relative":
+            N = max(1, min(N, _CHUNK_BYTES // (n * M * 4)))
         total = 3 * N * n * M * 4
         if self.config.solver in GROMOV_SOLVERS:
             total += N * M * M * 4 + n * n * 4
@@ -237,8 +241,8 @@ class Rewarder:
         """Eq. (5)'s per-step pseudo-rewards -sum_j C_ij P_ij (B, n) of a linear solver, and the solve's info.
 
         ``cost_of(sl, out)`` gives the costs (b, n, M) of the batch elements ``sl`` (written into ``out`` when
-        given, of ``dtype``); ``mask`` (B, M) holds their demo weights; ``demo_of`` (B,) the demo of each element where that
-        is not the identity (several episodes at once), for the band mask. On a CPU the batch is solved in chunks
+        given, of ``dtype``); ``mask`` (B, M) holds their demo weights; ``demo_of`` (B,) the demo of each
+        element where that is not the identity (several episodes at once), for the band mask. On a CPU the batch is solved in chunks
         whose (n, M) costs fit in L2 cache, through two chunk-sized buffers kept between calls, so that the
         cost, the solve and the pseudo-rewards of one demo run from cache and no call touches fresh memory
         (measured, otil preset, 10 demos x 500 steps, one thread, 2-core AMD EPYC: 47 ms per call in one
