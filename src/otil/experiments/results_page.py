@@ -92,16 +92,20 @@ def from_rewards_csv(name: str, task: str, label: str, repeat: int, methods: tup
     return Cell(task=task, label=label, repeat=repeat, runs=runs, demos_return=demos, frames=frames)
 
 
-def from_run_logs(task: str, label: str, repeat: int, runs: dict[str, list[str]]) -> Cell:
-    """Final returns from committed run logs (``docs/results/run_logs/.../eval.csv``); R_demos from the
-    imitation runs' own ``config.json`` (the demo set they imitated)."""
+def from_run_logs(task: str, label: str, repeat: int, runs: dict[str, list[str]], at_frame: int | None = None) -> Cell:
+    """Final returns from committed run logs (``docs/results/run_logs/.../eval.csv``), or the evaluation at
+    ``at_frame`` (a run that went on further); R_demos from the imitation runs' own ``config.json`` (the demo
+    set they imitated)."""
     out: dict[str, list[float]] = {}
     demos, frames = 0.0, 0
     for method, dirs in runs.items():
         for d in dirs:
             path = os.path.join(RESULTS, "run_logs", d)
             with open(os.path.join(path, "eval.csv")) as f:
-                last = list(csv.DictReader(f))[-1]
+                rows = list(csv.DictReader(f))
+            last = rows[-1] if at_frame is None else next((r for r in rows if int(r["frame"]) == at_frame), None)
+            if last is None:
+                raise ValueError(f"{path}/eval.csv has no evaluation at frame {at_frame}")
             out.setdefault(method, []).append(float(last["eval_return"]))
             frames = int(last["frame"])
             with open(os.path.join(path, "config.json")) as f:
@@ -123,7 +127,8 @@ def cells() -> dict[str, list[Cell]]:
                                                     "dac", "sil", "temporal_ot")),
             from_run_logs("cartpole_swingup", "cartpole_swingup, 100k frames, repeat 2, SAC 256, one update per "
                           "agent step", 2, {"rl": [f"sac_states_issue43/sac_cartpole_upd1_3seeds/seed_{s}" for s in range(3)],
-                                            "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]}),
+                                            "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]},
+                          at_frame=100_000),
             from_rewards_csv("rewards_runs_walker.csv", "walker_walk", "walker_walk, 300k frames, SAC 256", 2,
                              ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "segment_matching",
                               "temporal_ot", "pwil", "dac", "sil", "min_distance")),
@@ -140,7 +145,8 @@ def cells() -> dict[str, list[Cell]]:
         ],
         "atari": [
             from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k)", 4,
-                          {"rl": ["atari_freeway/dqn_450k"], "otil": ["atari_freeway/otil_500k"]}),
+                          {"rl": ["atari_freeway/dqn_450k"], "otil": ["atari_freeway/otil_500k"],
+                           "otil --preprocessor tcn_encoder": ["atari_freeway/otil_tcn_500k"]}),
         ],
     }
 
