@@ -132,9 +132,8 @@ class Rewarder:
         solver's scratch, (N, n, M) float32 each (the Gromov solvers add the (N, M, M) intra-demo costs); on a
         CPU a linear solver holds one chunk of demos at a time (`_pseudo`), so N is the chunk's."""
         N, M = len(self.demos), max(len(d) for d in self.demos)
-        cfg = self.config
-        if self.device.type == "cpu" and cfg.solver in LINEAR_SOLVERS and cfg.eps_mode != "relative":
-            N = max(1, min(N, _CHUNK_BYTES // (n * M * 4)))
+        if self.config.solver in LINEAR_SOLVERS:
+            N = self._chunk(N, n, M)
         total = 3 * N * n * M * 4
         if self.config.solver in GROMOV_SOLVERS:
             total += N * M * M * 4 + n * n * 4
@@ -236,6 +235,13 @@ class Rewarder:
             kw["out"] = out
         return getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
 
+    def _chunk(self, B: int, n: int, M: int) -> int:
+        """How many of B (n, M) problems `_pseudo` solves at a time: all, except on a CPU with an absolute eps,
+        where a chunk's float32 costs fit in `_CHUNK_BYTES`."""
+        if self.device.type != "cpu" or self.config.eps_mode == "relative":
+            return B
+        return max(1, min(B, _CHUNK_BYTES // (n * M * 4)))
+
     def _pseudo(self, cost_of: Any, mask: Tensor, n: int, dtype: torch.dtype,
                 demo_of: Tensor | None = None) -> tuple[Tensor, Any]:
         """Eq. (5)'s per-step pseudo-rewards -sum_j C_ij P_ij (B, n) of a linear solver, and the solve's info.
@@ -253,9 +259,8 @@ class Rewarder:
         cfg = self.config
         B, M = mask.shape
         band = self._band_mask(n)
-        chunk, work = B, None
+        chunk, work = self._chunk(B, n, M), None
         if self.device.type == "cpu" and cfg.eps_mode != "relative":
-            chunk = max(1, min(B, _CHUNK_BYTES // (n * M * 4)))
             if self._work is None or self._work[0].shape != (chunk, n, M) or self._work[0].dtype != dtype:
                 self._work = (torch.empty(chunk, n, M, dtype=dtype), torch.empty(chunk, n, M, dtype=dtype))
             work = self._work
