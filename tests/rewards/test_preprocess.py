@@ -113,3 +113,17 @@ def test_discriminator_on_pixels():
     out = r(demos[0])
     assert out.shape == (5,) and np.isfinite(out).all()
     assert "discriminator_ot_cost" in r.update(demos[1])
+
+
+class _Pool(nn.Module):
+    """A fixed embedding with no parameters: the newest frame, average-pooled."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return nn.functional.avg_pool2d(x[:, -1:].float(), 4).flatten(1)
+
+
+def test_an_encoder_without_parameters_embeds():
+    demos = pixel_demos()
+    r = make_rewarder("otil", demos, preprocessor="target_encoder", encoder=_Pool())
+    out = r(demos[1])
+    assert np.isfinite(out).all() and r.last_info["chosen"] == [1]

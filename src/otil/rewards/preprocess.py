@@ -233,7 +233,8 @@ class EncoderPreprocessor(Preprocessor):
                 f"preprocessor {self.name!r} has no encoder yet: pass encoder=... to make_rewarder "
                 "or call rewarder.sync(agent.encoder) before the first episode"
             )
-        dev = next(iter(self.net.parameters())).device
+        param = next(iter(self.net.parameters()), None)  # a fixed transform (pooling) may have none
+        dev = self.device if param is None else param.device
         t = torch.as_tensor(x)
         out = [self.net(t[i : i + _CHUNK].to(dev)).flatten(1).float() for i in range(0, len(t), _CHUNK)]
         return torch.cat(out).to(self.device)
