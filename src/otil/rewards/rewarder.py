@@ -235,12 +235,15 @@ class Rewarder:
             kw["out"] = out
         return getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
 
+    @property
+    def _chunked(self) -> bool:
+        """Whether `_pseudo` solves the demos in chunks, through kept buffers: on a CPU with an absolute eps."""
+        return self.device.type == "cpu" and self.config.eps_mode != "relative"
+
     def _chunk(self, B: int, n: int, M: int) -> int:
-        """How many of B (n, M) problems `_pseudo` solves at a time: all, except on a CPU with an absolute eps,
-        where a chunk's float32 costs fit in `_CHUNK_BYTES`."""
-        if self.device.type != "cpu" or self.config.eps_mode == "relative":
-            return B
-        return max(1, min(B, _CHUNK_BYTES // (n * M * 4)))
+        """How many of B (n, M) problems `_pseudo` solves at a time: all, unless `_chunked`, where a chunk's
+        float32 costs fit in `_CHUNK_BYTES`."""
+        return max(1, min(B, _CHUNK_BYTES // (n * M * 4))) if self._chunked else B
 
     def _pseudo(self, cost_of: Any, mask: Tensor, n: int, dtype: torch.dtype,
                 demo_of: Tensor | None = None) -> tuple[Tensor, Any]:
@@ -260,7 +263,7 @@ class Rewarder:
         B, M = mask.shape
         band = self._band_mask(n)
         chunk, work = self._chunk(B, n, M), None
-        if self.device.type == "cpu" and cfg.eps_mode != "relative":
+        if self._chunked:
             if self._work is None or self._work[0].shape != (chunk, n, M) or self._work[0].dtype != dtype:
                 self._work = (torch.empty(chunk, n, M, dtype=dtype), torch.empty(chunk, n, M, dtype=dtype))
             work = self._work
