@@ -44,6 +44,13 @@ def _label(args: argparse.Namespace) -> int:
                         env_id=args.env, overwrite=args.overwrite, progress=not args.no_progress, device=args.device)
     print(f"labelled {res['episodes']} episodes ({res['steps']} steps) with {args.preset} in {res['seconds']:.1f} s "
           f"({res['steps_per_s']:.0f} steps/s): {res['out']}")
+    agree = res["label"]["agreement_with_true_rewards"]
+    if agree["per_episode_return"] is not None:
+        print(f"the labels against the dataset's true rewards, Spearman's rho: {agree['per_episode_return']:+.2f} over "
+              f"episode returns, {agree['per_step']:+.2f} over steps")
+        if agree["per_episode_return"] < 0:
+            print("warning: these labels rank the dataset's episodes against their true returns; an offline learner "
+                  "is likely to learn the wrong task from them (docs/offline.md: the labellers compared)")
     return 0
 
 

@@ -145,3 +145,41 @@ def test_otil_label_on_the_command_line(tmp_path, capsys):
     assert main(["label", "--dataset", src, "--demos", SHIPPED_DEMOS, "--out", str(tmp_path / "x.hdf5"),
                  "--set", "scale", "--no-progress"]) == 2
     assert "--set takes KEY=VALUE" in capsys.readouterr().err
+
+
+def test_label_agreement_is_spearmans_rho_per_step_and_per_episode_return():
+    from otil.offline.label import label_agreement
+
+    rng = np.random.default_rng(3)
+    true = [rng.random(20) * (i + 1) for i in range(5)]
+    labels = [t + rng.normal(scale=0.5, size=t.shape) for t in true]
+
+    def ranks_pearson(a, b):  # Spearman without ties, from its definition: Pearson's r of the ranks
+        ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+        return np.corrcoef(ra, rb)[0, 1]
+
+    got = label_agreement(labels, true)
+    assert got["per_step"] == pytest.approx(ranks_pearson(np.concatenate(labels), np.concatenate(true)))
+    assert got["per_episode_return"] == pytest.approx(
+        ranks_pearson([x.sum() for x in labels], [x.sum() for x in true]))
+    assert label_agreement([-x for x in true], true)["per_episode_return"] == pytest.approx(-1.0)
+    zeros = [np.zeros(20) for _ in true]  # an unlabelled dataset: nothing to rank
+    assert label_agreement(labels, zeros) == {"per_step": None, "per_episode_return": None}
+    assert label_agreement(labels[:2], true[:2])["per_episode_return"] is None  # two returns rank nothing
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_otil_label_says_how_the_labels_rank_the_true_returns(tmp_path, capsys, sign):
+    from otil.cli import main
+
+    src, out = str(tmp_path / "d.hdf5"), str(tmp_path / "o.hdf5")
+    episodes, _ = _dataset(src, episodes=5, T=30)
+    online = make_rewarder("otr", load_demos(SHIPPED_DEMOS))
+    labels = [online(obs[1:]) for obs in episodes]
+    with h5py.File(src, "a") as f:  # true rewards that rank the episodes as the labels do, or the reverse
+        f["rewards"][...] = sign * np.concatenate(labels)
+    assert main(["label", "--dataset", src, "--demos", SHIPPED_DEMOS, "--out", out, "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert f"Spearman's rho: {sign:+.2f} over episode returns, {sign:+.2f} over steps" in text
+    assert ("warning: these labels rank the dataset's episodes against their true returns" in text) == (sign < 0)
+    assert label_record(out)["agreement_with_true_rewards"]["per_episode_return"] == pytest.approx(sign)

@@ -81,7 +81,9 @@ def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", ove
                         "env_id": demo_set.meta.get("env_id"), "returns": [float(r) for r in demo_set.returns]},
               "source": source, "dataset_meta": source_meta, "otil_version": __version__,
               "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-              "non_converged": int(rewarder.last_info.get("non_converged", 0))}
+              "non_converged": int(rewarder.last_info.get("non_converged", 0)),
+              "agreement_with_true_rewards": label_agreement([ep.rewards for ep in episodes],
+                                                             [ep.infos["true_reward"] for ep in episodes])}
     if like is None:
         write_hdf5(out, episodes, attrs={**{k: v for k, v in attrs.items() if k != "otil_label"},
                                          "otil_label": json.dumps(record)})
@@ -89,6 +91,23 @@ def label_dataset(source: str, *, demos: str, out: str, preset: str = "otr", ove
         write_minari(out, episodes, like=like, description=LABEL_TAG + json.dumps(record))
     return {"out": out, "episodes": len(episodes), "steps": steps, "seconds": seconds,
             "steps_per_s": steps / max(seconds, 1e-9), "label": record}
+
+
+def label_agreement(labels: list[np.ndarray], true: list[np.ndarray]) -> dict[str, float | None]:
+    """Spearman's rho of the labels with the true rewards: over all steps, and over the episodes' returns.
+
+    ``labels[i]`` and ``true[i]`` are episode i's per-step rewards. A figure is None where either side is
+    constant (e.g. a dataset of zeros: nothing to rank) or there are fewer than 3 episodes for the returns.
+    """
+    from scipy.stats import spearmanr
+
+    def rho(a: np.ndarray, b: np.ndarray) -> float | None:
+        if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+            return None
+        return float(spearmanr(a, b)[0])
+
+    return {"per_step": rho(np.concatenate(labels), np.concatenate(true)) if labels else None,
+            "per_episode_return": rho(np.array([x.sum() for x in labels]), np.array([x.sum() for x in true]))}
 
 
 def label_record(out: str) -> dict[str, Any] | None:
