@@ -1,7 +1,8 @@
 """Every otil reward as an offline labeller: IQL on each preset's labels against IQL on the true rewards.
 
 Run:  python benchmarks/offline_compare.py --out offline_grid [--tasks cartpole_swingup walker_walk cheetah_run]
-          [--presets otr otil pwil temporal_ot segment_matching min_distance] [--demos 1 10] [--seeds 0 1 2]
+          [--presets otr otil pwil sil gwil gdtw temporal_ot orca min_distance segment_matching] [--demos 1 10]
+          [--seeds 0 1 2]
           [--dataset medium_replay] [--updates 100000] [--medium-frames 50000]
 
 For each task: the D4RL-like suite from otil's expert (`otil dataset suite`, made once), the chosen dataset
@@ -9,8 +10,10 @@ labelled by every preset against the first 1 and 10 shipped demos (`otil label -
 IQL run (`otil offline`) per labelling and seed, beside IQL on the file's true rewards. Everything is kept
 under --out and skipped when already there (a finished run), resumed when interrupted; rerun the same
 command to continue. Writes OUT/offline_compare.csv (one row per task, labeller, demos: the mean final true
-return over seeds, its seeds, and the ratio to IQL on the true rewards) and OUT/offline_compare.png, and
-prints the table.
+return over seeds, its seeds, the ratio to IQL on the true rewards, and how the labels rank against the
+file's true rewards, Spearman's rho per episode return and per step, from the label record) and
+OUT/offline_compare.png (the ratios per task; and each labelling's ratio against its per-episode rho, the
+screen `otil label` prints), and prints the table.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import sys
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, "..")
 sys.path.insert(0, os.path.join(ROOT, "src"))
+
+from otil.rewards.presets import PRESETS  # noqa: E402
 
 
 def finished(run: str) -> float | None:
@@ -40,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True)
     ap.add_argument("--tasks", nargs="+", default=["cartpole_swingup", "walker_walk", "cheetah_run"])
-    ap.add_argument("--presets", nargs="+", default=["otr", "otil", "pwil", "temporal_ot", "segment_matching",
-                                                      "min_distance"])
+    ap.add_argument("--presets", nargs="+", default=list(PRESETS),
+                    help="the labellers (default: every preset)")
     ap.add_argument("--demos", nargs="+", type=int, default=[1, 10])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--dataset", default="medium_replay", choices=["medium", "medium_replay", "medium_expert"])
@@ -51,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per policy in the suite")
     args = ap.parse_args(argv)
 
-    from otil.offline.label import label_dataset
+    from otil.offline.label import label_dataset, label_record
     from otil.offline.make import make_suite
     from otil.offline.run import offline, resume_offline
     from otil.train.loop import LINES
@@ -88,9 +93,12 @@ def main(argv: list[str] | None = None) -> int:
                                     checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
                     final = s["final_eval_return"]
                 finals.append(float(final))
+            agree = (label_record(path) or {}).get("agreement_with_true_rewards", {}) if name != "true" else \
+                {"per_episode_return": 1.0, "per_step": 1.0}
             rows.append({"task": task, "dataset": args.dataset, "labeller": name, "demos": n, "seeds": len(finals),
                          "updates": args.updates, "mean_final_return": sum(finals) / len(finals),
-                         "finals": " ".join(f"{x:.1f}" for x in finals)})
+                         "finals": " ".join(f"{x:.1f}" for x in finals),
+                         "rho_episode_return": agree.get("per_episode_return"), "rho_step": agree.get("per_step")})
     true = {r["task"]: r["mean_final_return"] for r in rows if r["labeller"] == "true"}
     for r in rows:
         r["ratio_to_true_rewards"] = r["mean_final_return"] / true[r["task"]] if true[r["task"]] else float("nan")
@@ -114,7 +122,7 @@ def plot(rows: list[dict], path: str) -> None:
     import matplotlib.pyplot as plt
 
     tasks = sorted({r["task"] for r in rows})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks) + 1, figsize=(5 * (len(tasks) + 1), 3.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         rs = [r for r in rows if r["task"] == task]
         ax.bar(range(len(rs)), [r["ratio_to_true_rewards"] for r in rs])
@@ -124,6 +132,15 @@ def plot(rows: list[dict], path: str) -> None:
         ax.set_title(f"{task}, {rs[0]['dataset']}, {rs[0]['seeds']} seeds")
         ax.set_ylabel("final return / IQL on true rewards")
         ax.legend(fontsize=8)
+    ax = axes[0][-1]  # the screen: does the labels' ranking of the true returns predict the learner's return?
+    for task in tasks:
+        rs = [r for r in rows if r["task"] == task and r["labeller"] != "true" and r["rho_episode_return"] is not None]
+        ax.scatter([r["rho_episode_return"] for r in rs], [r["ratio_to_true_rewards"] for r in rs], label=task, s=18)
+    ax.axhline(0.9, color="k", ls="--", lw=1)
+    ax.set_xlabel("labels' Spearman rho with the true episode returns")
+    ax.set_ylabel("final return / IQL on true rewards")
+    ax.set_title("the screen otil label prints")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -187,3 +187,44 @@ def test_the_early_phase_table_sets_the_reward_per_step_beside_alpha_times_entro
     assert rows[0]["alpha_h"] == pytest.approx(0.1 * 0.4) and rows[1]["alpha_h"] == pytest.approx(-0.05)
     assert rows[0]["ratio"] == pytest.approx((-7.5 / 500) / 0.04, rel=1e-5)
     assert rows[1]["true_return"] == pytest.approx(25.0) and rows[1]["imitation_return"] == pytest.approx(-30.0)
+
+
+def test_the_offline_grid_puts_each_labellings_screen_beside_its_learners_return(tmp_path, monkeypatch, capsys):
+    """benchmarks/offline_compare.py labels a suite's dataset with each preset, trains a learner per labelling
+    and seed, and writes the ratios to the true rewards with the labels' rank correlations from the label
+    record (the screen otil label prints) into one CSV and one plot."""
+    import csv
+    import json
+
+    import otil.offline.run as offline_run
+    from otil.offline.label import label_record
+    from tests.offline.test_label import _dataset
+
+    grid = _script("offline_compare", monkeypatch)
+    ddir = tmp_path / "datasets" / "cartpole_swingup"
+    ddir.mkdir(parents=True)
+    (ddir / "suite.json").write_text("{}")  # the suite is made: only the labelling and learning remain
+    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+    finals = {"true": 200.0, "otr": 180.0, "otil": 50.0}
+
+    def fake_offline(*, dataset, out, **kw):
+        name = os.path.basename(os.path.dirname(out)).rsplit("_d", 1)[0]
+        os.makedirs(out)
+        summary = {"final_eval_return": finals[name], "interrupted": False}
+        with open(os.path.join(out, "summary.json"), "w") as f:
+            json.dump(summary, f)
+        return summary
+
+    monkeypatch.setattr(offline_run, "offline", fake_offline)
+    assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr", "otil",
+                      "--demos", "1", "--seeds", "0"]) == 0
+    with open(tmp_path / "offline_compare.csv") as f:
+        rows = {r["labeller"]: r for r in csv.DictReader(f)}
+    assert float(rows["otr"]["ratio_to_true_rewards"]) == pytest.approx(0.9)
+    for preset in ("otr", "otil"):
+        agree = label_record(str(ddir / f"medium_replay_{preset}_d1.hdf5"))["agreement_with_true_rewards"]
+        assert float(rows[preset]["rho_episode_return"]) == pytest.approx(agree["per_episode_return"])
+        assert float(rows[preset]["rho_step"]) == pytest.approx(agree["per_step"])
+    assert os.path.getsize(tmp_path / "offline_compare.png") > 0
+    assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr", "otil",
+                      "--demos", "1", "--seeds", "0"]) == 0  # finished runs and labellings are kept, not redone
