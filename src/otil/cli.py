@@ -20,9 +20,9 @@ from otil import __version__
 
 from otil.commands import (  # noqa: F401 - the handlers, and names the tests and benchmarks import from here
     _rewards_demo, _presets, _rl, _expert, _demos, BACKBONE_CHOICES,
-    BACKBONE_HELP, REWARD_FLAGS, _train, _quickstart, _eval, _rescore,
-    _report, _sweep, _figure, _import, _export,
+    BACKBONE_HELP, REWARD_FLAGS, _train, _quickstart, _eval, _import, _export,
 )
+from otil.commands_experiments import _figure, _report, _rescore, _sweep  # noqa: F401
 from otil.cli_flags import (
     FRAME_SIZE_HELP, _compile_flag, _config_flag, _Help, _rl_flags, _seeds_flags, _wandb_flags,
 )
