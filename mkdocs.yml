@@ -26,6 +26,7 @@ nav:
       - Pixels: benchmarks/pixels.md
       - Atari: benchmarks/atari.md
       - Experts: benchmarks/experts.md
+      - State backbone (SAC): benchmarks/sac_states.md
       - Imitation from states: benchmarks/imitation.md
       - Every reward: benchmarks/rewards.md
       - Sweeps: benchmarks/sweeps.md
