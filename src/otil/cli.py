@@ -1,5 +1,6 @@
 """The ``otil`` command line: the parser and ``main``. Subcommands are thin: parse, call a library
-function (their handlers: `otil.commands`; the flags several share: `otil.cli_flags`).
+function (their handlers: `otil.commands`, `otil.commands_experiments` and `otil.cli_offline`; the flags
+several share: `otil.cli_flags`).
 
 ``otil quickstart`` (the main job: imitation on the shipped demos),
 ``otil train`` (imitation, any method and override), ``otil eval``,
