@@ -44,8 +44,8 @@ def _label(args: argparse.Namespace) -> int:
                         env_id=args.env, overwrite=args.overwrite, progress=not args.no_progress, device=args.device)
     print(f"labelled {res['episodes']} episodes ({res['steps']} steps) with {args.preset} in {res['seconds']:.1f} s "
           f"({res['steps_per_s']:.0f} steps/s): {res['out']}")
-    agree = res["label"]["agreement_with_true_rewards"]
-    if agree["per_episode_return"] is not None:
+    agree = {k: None if v is None else round(v, 2) + 0.0 for k, v in res["label"]["agreement_with_true_rewards"].items()}
+    if agree["per_episode_return"] is not None:  # rounded as printed, + 0.0 so that -0.001 reads +0.00
         print(f"the labels against the dataset's true rewards, Spearman's rho: {agree['per_episode_return']:+.2f} over "
               f"episode returns, {agree['per_step']:+.2f} over steps")
         if agree["per_episode_return"] < 0:
