@@ -105,7 +105,7 @@ def test_bad_input(kwargs, match):
 
 @pytest.mark.parametrize("dim", [-1, -2])
 def test_floored_logsumexp_matches_torch_far_below_zero(rng, dim):
-    from otil.ot.sinkhorn import _logsumexp_
+    from otil.ot._stabilized import _logsumexp_
 
     # -C / eps of the cosine cost at eps = 0.01 spans [-200, 0]; -inf entries are padding
     X = torch.tensor(rng.uniform(-200.0, 0.0, (40, 30)), dtype=torch.float32)
@@ -130,3 +130,35 @@ def test_out_receives_the_plan_and_a_wrong_out_is_refused(rng):
                 torch.empty(3, 30, 40).transpose(-1, -2), C):
         with pytest.raises(OTInputError, match="out must be"):
             sinkhorn(C, eps=0.01, out=bad)
+
+
+@pytest.mark.parametrize("method", ["stabilized", "log"])
+def test_row_costs_are_the_plans_row_sums_of_c_times_p(rng, method):
+    """`sinkhorn_row_costs` = (sinkhorn(...) * C).sum(-1), with padding, a mask, a batch, several chunks,
+    POT's plan as the anchor; float32 as the rewarder calls it; numpy in, numpy out."""
+    from otil.ot import sinkhorn_row_costs
+
+    B, n, m = 3, 40, 30
+    C = torch.tensor(rng.uniform(0, 2, size=(B, n, m)))
+    b = torch.ones(B, m, dtype=C.dtype)
+    b[1, 20:] = 0.0  # a padded demo
+    mask = torch.ones(B, n, m, dtype=torch.bool)
+    mask[2] = (torch.arange(n)[:, None] - torch.arange(m)[None, :]).abs() < 15  # a band
+    kw = dict(eps=0.05, tol=1e-10, max_iter=100_000, method=method)
+    for msk in (None, mask):
+        rows, info = sinkhorn_row_costs(C, None, b, mask=msk, **kw)
+        P = sinkhorn(C, None, b, mask=msk, **kw)
+        np.testing.assert_allclose(rows.numpy(), (P * C).sum(-1).numpy(), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(info.value.numpy(), (P * C).sum((-2, -1)).numpy(), rtol=1e-9)
+    ref = pot_plan(C[1, :, :20].numpy(), np.full(n, 1 / n), np.full(20, 1 / 20), 0.05)
+    np.testing.assert_allclose(sinkhorn_row_costs(C, None, b, **kw)[0][1].numpy(),
+                               (ref * C[1, :, :20].numpy()).sum(-1), rtol=1e-7)
+    C32, b32 = C.float(), b.float()
+    out = torch.empty_like(C32)
+    r32, _ = sinkhorn_row_costs(C32, None, b32, eps=0.05, method=method, out=out)
+    P32 = sinkhorn(C32, None, b32, eps=0.05, method=method)
+    np.testing.assert_allclose(r32.numpy(), (P32 * C32).sum(-1).numpy(), rtol=1e-5)
+    r_np, info_np = sinkhorn_row_costs(C.numpy(), None, b.numpy(), **kw)
+    assert isinstance(r_np, np.ndarray) and r_np.shape == (B, n) and isinstance(info_np.value, np.ndarray)
+    with pytest.raises(OTInputError, match="out must be"):
+        sinkhorn_row_costs(C32, None, b32, out=torch.empty(2, 2))

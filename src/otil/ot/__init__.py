@@ -28,6 +28,7 @@ emd, greedy, gw = numpy_io(_emd.emd), numpy_io(_greedy.greedy), numpy_io(_gromov
 identity, nearest, orca = numpy_io(_identity.identity), numpy_io(_nearest.nearest), numpy_io(_orca.orca)
 sinkhorn, sinkhorn_unbalanced = numpy_io(_sinkhorn.sinkhorn), numpy_io(_unbalanced.sinkhorn_unbalanced)
 sinkhorn_log = numpy_io(_sinkhorn_log.sinkhorn_log)
+sinkhorn_row_costs = numpy_io(_sinkhorn.sinkhorn_row_costs)
 
 __all__ = [
     "ConvergenceWarning",
@@ -48,6 +49,7 @@ __all__ = [
     "quadratic_tensor",
     "sinkhorn",
     "sinkhorn_log",
+    "sinkhorn_row_costs",
     "sinkhorn_unbalanced",
     "soft_dtw",
 ]

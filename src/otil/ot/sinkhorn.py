@@ -8,30 +8,8 @@ Solves, for every batch element,
 whose solution has the form P_ij = exp((f_i + g_j - C_ij) / eps) for dual
 potentials f, g (Cuturi 2013; Peyre & Cuturi 2019, Sec. 4.2).
 
-Numerics. With the cosine cost (values in [0, 2]) and eps = 0.01 the plain
-kernel exp(-C / eps) reaches exp(-200), far below float32's smallest normal
-number, so the textbook iteration underflows to 0 / 0. We iterate on a
-*stabilised kernel* K = exp((f_i + g_j - C_ij)/eps) (Schmitzer 2019,
-"Stabilized sparse scaling algorithms for entropy regularized transport
-problems"). The first potentials are two c-transforms (row and column maxima
-of -C / eps), so K starts at most 1 with an entry 1 in every row and column.
-The scalings u, v of the plan diag(u) K diag(v) are balanced (u c, v / c is
-the same plan) and absorbed into the potentials and K once a floored entry
-could grow by e^15 or a scaling leaves [e^-40, e^40], so nothing overflows; entries
-below exp(-60) are held at exp(-60) (their mass is < 1e-26) so the
-matrix-vector products never touch denormal numbers, which are slow on x86
-(the log-domain steps floor their terms the same way, for the same reason,
-see ``_logsumexp_``). Should anything non-finite appear anyway, the block is
-redone with log-domain (logsumexp) updates, which cannot overflow.
-
-Speed. The iteration is over-relaxed (Thibault et al. 2017, "Overrelaxed
-Sinkhorn-Knopp algorithm"): u <- u^(1-omega) (a / K v)^omega, and likewise v.
-omega = 1 is plain Sinkhorn. A block whose marginal error grows is rolled back
-and omega is halved towards 1, so the iteration never diverges. With the
-default omega = 1.7 the solver reaches a given marginal error at eps = 0.01 in
-about 5x fewer iterations than plain Sinkhorn; 1.6 to 1.8 was best on every
-cost structure we measured (smooth trajectories, Gaussian clouds, squared
-euclidean, a demo against itself), see docs/benchmarks.md.
+The iteration (a stabilised kernel, over-relaxation, absorption of the scalings) is in
+`otil.ot._stabilized`, whose docstring states its numerics and speed.
 """
 
 from __future__ import annotations
@@ -40,306 +18,12 @@ import math
 import warnings
 from typing import Literal, overload
 
-import numpy as np
 import torch
 from torch import Tensor
 
-from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo, marginal_error, plan_value, prepare
+from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo, plan_value, prepare
+from otil.ot._stabilized import _L2_BYTES, _mv_numpy, _mv_torch, _solve
 from otil.ot.masks import check_mask, check_mask_support
-
-# Kernel entries are floored at exp(-60) (padding is masked to exact 0): keeps
-# float32 away from denormals; the mass this adds is below n*m*exp(-30) ~ 4e-7
-# for n = m = 2000 even after in-place absorption of scalings up to e^30 in all
-# (_REBUILD), below float32's resolution of a unit mass sum.
-_LOG_FLOOR = -60.0
-_FLOOR = math.exp(_LOG_FLOOR)
-_REBUILD = 30.0
-_L2_BYTES = 1 << 20
-
-
-def _mv_numpy(K: np.ndarray, v: np.ndarray) -> np.ndarray:
-    if K.shape[0] == 1:
-        return (K[0] @ v[0])[None]
-    return np.stack([K[i] @ v[i] for i in range(K.shape[0])])
-
-
-def _mvT_numpy(K: np.ndarray, u: np.ndarray) -> np.ndarray:
-    if K.shape[0] == 1:
-        return (u[0] @ K[0])[None]
-    return np.stack([u[i] @ K[i] for i in range(K.shape[0])])
-
-
-def _mv_torch(K: Tensor, v: Tensor) -> Tensor:
-    return torch.bmm(K, v.unsqueeze(-1)).squeeze(-1)
-
-
-def _mvT_torch(K: Tensor, u: Tensor) -> Tensor:
-    return torch.bmm(u.unsqueeze(-2), K).squeeze(-2)
-
-
-def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, blocked: Tensor | None = None) -> Tensor:
-    """exp(alpha_i + beta_j - C_ij / eps), floored at exp(_LOG_FLOOR); potentials in units of eps.
-
-    Built in one new tensor with in-place passes; exactly 0 where ``blocked`` (a boolean mask) is True
-    (set before exp: potentials can be large there, and exp would overflow).
-    """
-    X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps).clamp_(min=_LOG_FLOOR)
-    if blocked is not None:
-        X.masked_fill_(blocked, -math.inf)
-    return _exp_(X)
-
-
-def _exp_(X: Tensor) -> Tensor:
-    """exp in place. On CPU through NumPy, whose float32 exp is about 2x torch's here: measured on a
-    500 x 500 kernel (arguments in [-60, 0], one thread, 2-core AMD EPYC), the c-transform kernel took
-    0.46 ms with torch's exp and 0.32 ms with NumPy's; results agree to 1 ulp."""
-    if X.device.type == "cpu" and X.dtype in (torch.float32, torch.float64) and X.is_contiguous():
-        x = X.numpy()
-        np.exp(x, out=x)
-        return X
-    return X.exp_()
-
-
-def _logsumexp_(X: Tensor, dim: int, blocked: Tensor | None = None) -> Tensor:
-    """log sum_dim exp(X), overwriting X; terms below exp(_LOG_FLOOR) times the largest count as that.
-
-    Written here because torch.logsumexp (and exp) on CPU take a 10-25x slower path whenever a
-    result falls in float32's denormal range (arguments from about -87 to -104), where -C / eps
-    often lands (it reaches -200 for the cosine cost at eps = 0.01). Measured, one thread: the
-    log step of one shipped walker or cheetah demo against the 9 others, 81-86 ms with
-    torch.logsumexp, 5.8 ms with this; results equal (the floor adds at most n * exp(-60) ~ 1e-23
-    of relative mass). Rows whose largest entry is -inf (none in a solve: every row and column
-    has some mass) stay -inf. Where ``blocked`` (a boolean mask) is True a term counts exactly 0.
-    """
-    if blocked is not None:
-        X.masked_fill_(blocked, -math.inf)
-    m = X.amax(dim=dim, keepdim=True)
-    finite = torch.isfinite(m)
-    m = torch.where(finite, m, torch.zeros_like(m))
-    E = X.sub_(m).clamp_(min=_LOG_FLOOR)
-    if blocked is not None:
-        E.masked_fill_(blocked, -math.inf)
-    out = E.exp_().sum(dim).log_().add_(m.squeeze(dim))
-    return out.masked_fill_(~finite.squeeze(dim), -math.inf)
-
-
-def _log_step(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, la: Tensor, lb: Tensor,
-              blocked: Tensor | None = None) -> tuple[Tensor, Tensor]:
-    """One log-domain Sinkhorn iteration (always finite), one batch element at a time for memory."""
-    r = range(C.shape[0])
-    bk = (lambda k: None) if blocked is None else (lambda k: blocked[k])
-    alpha = torch.stack([la[k] - _logsumexp_(C[k].mul(-1.0 / eps).add_(beta[k]), dim=-1, blocked=bk(k)) for k in r])
-    beta = torch.stack([lb[k] - _logsumexp_(C[k].mul(-1.0 / eps).add_(alpha[k].unsqueeze(-1)), dim=-2, blocked=bk(k))
-                        for k in r])
-    return alpha, beta
-
-
-def _safe_log(w: Tensor) -> Tensor:
-    return torch.where(w > 0, w, torch.ones_like(w)).log().masked_fill(w <= 0, -math.inf)
-
-
-def _scaling_block(xp, K, a, b, keep_r, keep_c, u, v, Kv, w: float, steps: int, mv, mvT):
-    """``steps`` over-relaxed Sinkhorn iterations on a fixed stabilised kernel K, from scalings u, v and Kv = K v.
-
-    Written once for NumPy (CPU) and torch (accelerators): ``xp`` is the array
-    module, ``mv`` / ``mvT`` the batched products. Padded rows / columns have
-    all-zero kernel rows / columns, so their scaling (0 / 0) is reset to 1 by
-    ``where`` and they move no mass (``keep_r`` / ``keep_c`` are None when there is
-    no padding). Returns new u, v (the inputs are not modified), K^T u and K v of them: the plan
-    diag(u) K diag(v) has the row sums u * (K v) and the column sums v * (K^T u), so the convergence
-    check needs no product of its own, and the next block starts from K v (two products per iteration).
-    """
-    Ktu = None
-    for _ in range(steps):
-        un = a / Kv
-        u = un if w == 1.0 else un * (u / un) ** (1.0 - w)  # = un^w u^(1-w), one power
-        if keep_r is not None:
-            u = xp.where(keep_r, u, 1.0)
-        Ktu = mvT(K, u)
-        vn = b / Ktu
-        v = vn if w == 1.0 else vn * (v / vn) ** (1.0 - w)
-        if keep_c is not None:
-            v = xp.where(keep_c, v, 1.0)
-        Kv = mv(K, v)
-    return u, v, Ktu, Kv
-
-
-def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, blocked: Tensor | None,
-                        out: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
-    """Potentials from two c-transforms and their stabilised kernel, without an exp in the potentials.
-
-    alpha_i = -max_j (-C_ij / eps), then beta_j = -max_i (alpha_i - C_ij / eps) (units of eps), so that
-    K_ij = exp(alpha_i + beta_j - C_ij / eps) is at most 1 with an entry exactly 1 in every row and every
-    column: the scaling iterations start from a kernel in which all rows and columns carry mass, whatever
-    the scale of C / eps. (A log-domain Sinkhorn step does the same with two logsumexps, each with an exp
-    pass; these are two max-reductions.) Padded rows and columns, and blocked
-    entries, are exactly 0 in K; other entries are floored at exp(_LOG_FLOOR).
-    """
-    S = torch.mul(C, -1.0 / eps, out=out) if out is not None else C.mul(-1.0 / eps)
-    if blocked is not None:
-        S.masked_fill_(blocked, -math.inf)
-    if not bool(keep_r.all()):  # padding takes no part in the maxima
-        S.masked_fill_(~keep_r.unsqueeze(-1), -math.inf)
-    if not bool(keep_c.all()):
-        S.masked_fill_(~keep_c.unsqueeze(-2), -math.inf)
-    alpha = S.amax(-1).neg_()
-    alpha = torch.where(torch.isfinite(alpha), alpha, torch.zeros_like(alpha))  # padded rows: no finite entry
-    S.add_(alpha.unsqueeze(-1))
-    beta = S.amax(-2).neg_()
-    beta = torch.where(torch.isfinite(beta), beta, torch.zeros_like(beta))
-    S.add_(beta.unsqueeze(-2))
-    # the clamp lifts -inf (padding, blocked) to the floor: those entries are zeroed again after the exp
-    zero = torch.isneginf(S) if (blocked is not None or not bool(keep_r.all() and keep_c.all())) else None
-    _exp_(S.clamp_(min=_LOG_FLOOR))
-    if zero is not None:
-        S.masked_fill_(zero, 0.0)
-    return alpha, beta, S
-
-
-def _solve(
-    C: Tensor, a: Tensor, b: Tensor, *, eps: float, max_iter: int, tol: float, check_every: int, omega: float, method: str,
-    blocked: Tensor | None = None, out: Tensor | None = None,
-) -> tuple[Tensor, int, Tensor]:
-    """Sinkhorn on a batch (B, n, m); returns (plan, iterations, marginal error (B,)).
-
-    ``blocked``: None, or a boolean (B, n, m), True where the plan must be exactly 0 (a mask's False).
-    ``out``: a (B, n, m) tensor the plan may be built in (the returned plan is then usually ``out``).
-    """
-    keep_r, keep_c = a > 0, b > 0
-    if method == "log":
-        return _solve_log(C, a, b, _safe_log(a), _safe_log(b), keep_r, keep_c, eps=eps, max_iter=max_iter,
-                          tol=tol, check_every=check_every, blocked=blocked)
-    cpu = C.device.type == "cpu"
-    if cpu:
-        xp, mv, mvT = np, _mv_numpy, _mvT_numpy
-        a_x, b_x, kr_x, kc_x = a.numpy(), b.numpy(), keep_r.numpy(), keep_c.numpy()
-    else:
-        xp, mv, mvT = torch, _mv_torch, _mvT_torch
-        a_x, b_x, kr_x, kc_x = a, b, keep_r, keep_c
-    if bool(keep_r.all()):
-        kr_x = None
-    if bool(keep_c.all()):
-        kc_x = None
-    as_t = torch.from_numpy if cpu else (lambda x: x)
-
-    # The kernel and the scalings u, v, with the plan diag(u) K diag(v). The scalings are absorbed into the
-    # potentials and K (three passes over K) only when they have grown large (_ABSORB, _GAUGE), not after
-    # every block: profiled, absorbing after every block (and the rebuilds it led to) took about a sixth of
-    # an otil states reward. Every check below works on the scalings' extremes (one scalar per problem), not
-    # on their logarithms: a block's bookkeeping is a handful of small operations.
-    alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
-    Kx = K.numpy() if cpu else K
-    u, v = xp.ones_like(a_x), xp.ones_like(b_x)
-    Kv = mv(Kx, v)
-    drift = 0.0  # scalings absorbed in place since K was built from the potentials
-    it = 0
-    w = float(omega)
-    prev_err = math.inf
-    err = torch.full_like(a[..., 0], math.inf)
-    while it < max_iter:
-        steps = min(check_every, max_iter - it)
-        it += steps
-        # Overflow inside a diverging block is detected below and rolled back.
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            un, vn, Ktu, Kvn = _scaling_block(xp, Kx, a_x, b_x, kr_x, kc_x, u, v, Kv, w, steps, mv, mvT)
-            err_x = xp.abs(un * Kvn - a_x).sum(-1) + xp.abs(vn * Ktu - b_x).sum(-1)  # padding: 0 - 0
-            umax, vmax = xp.amax(un, -1), xp.amax(vn, -1)
-            umin, vmin = xp.amin(un, -1), xp.amin(vn, -1)
-            ok = bool(xp.isfinite(err_x).all()) and bool(umin.min() > 0) and bool(vmin.min() > 0)
-        block_err = float(err_x.max()) if ok else math.inf
-        if ok and not (w > 1.0 and block_err > prev_err):
-            u, v, Kv, err = un, vn, Kvn, as_t(err_x)
-            # u c, v / c is the same plan: balance the two (their largest entries equal) so that neither drifts
-            # towards overflow; K v scales with v
-            lumax, lvmax, lumin = xp.log(umax), xp.log(vmax), xp.log(umin)
-            c = (lumax - lvmax) / 2.0
-            s = xp.exp(c)[..., None]
-            u, v, Kv = u / s, v * s, Kv * s
-            # An entry held at the floor stands for one below it; scaled by u_i v_j it stays below
-            # floor * e^(max log u + max log v) in the plan (the same before and after balancing): that growth,
-            # not the gauge, is what must stay small.
-            grow = float((lumax + lvmax).max())
-            gauge = float(xp.maximum(lumax - c, c - lumin).max())  # the balanced log u's largest magnitude
-            if grow > _ABSORB or gauge > _GAUGE:  # absorb: potentials, K in place or rebuilt
-                alpha, beta = alpha + as_t(xp.log(u)), beta + as_t(xp.log(v))
-                drift += max(grow, 0.0)
-                if drift < _REBUILD:
-                    K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))
-                    _floor_(K, blocked, keep_r, keep_c)
-                else:
-                    K = _kernel(alpha, beta, C, eps, blocked)
-                    _zero_padding_(K, keep_r, keep_c)
-                    drift = 0.0
-                Kx = K.numpy() if cpu else K
-                u, v = xp.ones_like(a_x), xp.ones_like(b_x)
-                Kv = mv(Kx, v)
-        elif w > 1.0:
-            # Roll the block back (u, v, K v and K are untouched), relax omega.
-            w = 1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0
-            continue
-        else:  # plain Sinkhorn failed in float arithmetic: log-domain steps from the last good potentials
-            la, lb = _safe_log(a), _safe_log(b)
-            alpha, beta = alpha + as_t(xp.log(u)), beta + as_t(xp.log(v))
-            for _ in range(steps):
-                alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
-            K = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
-            Kx = K.numpy() if cpu else K
-            u, v, drift = xp.ones_like(a_x), xp.ones_like(b_x), 0.0
-            Kv = mv(Kx, v)
-            err = marginal_error(K, a, b)
-        prev_err = float(err.max())
-        if prev_err < tol:
-            break
-    P = K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))  # the plan, in K's memory
-    return P, it, err
-
-
-_ABSORB = 15.0  # absorb the scalings once max log u + max log v (what a floored entry may grow by) exceeds this
-_GAUGE = 40.0  # or once a balanced scaling leaves [e^-40, e^40] (float32 overflows near e^88)
-
-
-def _floor_(K: Tensor, blocked: Tensor | None, keep_r: Tensor, keep_c: Tensor) -> None:
-    """Floor K at exp(_LOG_FLOOR) in place, keeping blocked entries and padding exactly 0."""
-    K.clamp_(min=_FLOOR)
-    if blocked is not None:
-        K.masked_fill_(blocked, 0.0)
-    _zero_padding_(K, keep_r, keep_c)
-
-
-def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
-    if not bool(keep_r.all()):
-        K.mul_(keep_r.unsqueeze(-1).to(K.dtype))
-    if not bool(keep_c.all()):
-        K.mul_(keep_c.unsqueeze(-2).to(K.dtype))
-
-
-def _solve_log(C: Tensor, a: Tensor, b: Tensor, la: Tensor, lb: Tensor, keep_r: Tensor, keep_c: Tensor, *,
-               eps: float, max_iter: int, tol: float, check_every: int,
-               blocked: Tensor | None) -> tuple[Tensor, int, Tensor]:
-    """``method="log"``: logsumexp updates only, checked every ``check_every`` iterations."""
-    alpha, beta = _log_step(torch.zeros_like(a), torch.zeros_like(b), C, eps, la, lb, blocked)
-    it = 1
-    while it < max_iter:
-        steps = min(check_every, max_iter - it)
-        it += steps
-        for _ in range(steps):
-            alpha, beta = _log_step(alpha, beta, C, eps, la, lb, blocked)
-        if float(marginal_error(_plan(alpha, beta, C, eps, keep_r, keep_c, blocked), a, b).max()) < tol:
-            break
-    P = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
-    return P, it, marginal_error(P, a, b)
-
-
-def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor,
-          blocked: Tensor | None = None) -> Tensor:
-    """The plan for potentials alpha, beta, with padded rows and columns (and masked entries) exactly 0."""
-    P = _kernel(alpha, beta, C, eps, blocked)
-    # broadcast in-place products: no full-size boolean mask
-    if not keep_r.all():
-        P.mul_(keep_r.unsqueeze(-1).to(P.dtype))
-    if not keep_c.all():
-        P.mul_(keep_c.unsqueeze(-2).to(P.dtype))
-    return P
 
 
 @overload
@@ -404,6 +88,106 @@ def sinkhorn(
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).
     """
+    C, Cb, ab, bb, maskb, chunk = _setup(C, a, b, eps=eps, max_iter=max_iter, check_every=check_every,
+                                         omega=omega, method=method, mask=mask)
+    B = Cb.shape[0]
+    if out is None:
+        P = torch.empty_like(Cb)
+    else:
+        P = _check_out(out, C).view(Cb.shape)
+    err = torch.empty(B, dtype=Cb.dtype, device=Cb.device)
+    it = 0
+    for s in range(0, B, chunk):
+        sl = slice(s, s + chunk)
+        K, u, v, it_s, err[sl] = _solve(
+            Cb[sl], ab[sl], bb[sl], eps=float(eps), max_iter=max_iter, tol=tol,
+            check_every=check_every, omega=float(omega), method=method,
+            blocked=None if maskb is None else maskb[sl], out=P[sl],
+        )
+        Ps = K.mul_(u.unsqueeze(-1)).mul_(v.unsqueeze(-2))  # the plan, in K's memory
+        if Ps.data_ptr() != P[sl].data_ptr():  # built elsewhere (a rebuilt kernel, the log method)
+            P[sl] = Ps
+        it = max(it, it_s)
+    P = P.reshape(C.shape)
+    _warn_unconverged(warn, err, tol, max_iter, eps)
+    if not return_info:
+        return P
+    info = SolverInfo(
+        iterations=it,  # the most any batch element needed
+        marginal_error=err.reshape(C.shape[:-2]),
+        converged=bool((err < tol).all()),
+        value=plan_value(C, P),
+    )
+    return P, info
+
+
+@torch.no_grad()
+def sinkhorn_row_costs(
+    C: Tensor,
+    a: Tensor | None = None,
+    b: Tensor | None = None,
+    *,
+    eps: float = 0.01,
+    max_iter: int = 1000,
+    tol: float = 1e-3,
+    check_every: int = 5,
+    omega: float = 1.7,
+    method: Literal["stabilized", "log"] = "stabilized",
+    warn: bool = True,
+    mask: Tensor | None = None,
+    out: Tensor | None = None,
+) -> tuple[Tensor, SolverInfo]:
+    """The row costs sum_j C_ij P*_ij of `sinkhorn`'s plan P*, without building P*.
+
+    Eq. (5)'s pseudo-reward of agent step i is minus its row cost. With the plan
+    diag(u) K diag(v) of the stabilised kernel K, the row costs are u * ((K o C) v): one
+    elementwise product and one matrix-vector product, where the plan and its product with C
+    take four passes over an (n, m) matrix (measured on the otil preset's rewards, see
+    docs/benchmarks/rewarder.md). Same arguments and iterates as `sinkhorn`, so the results are
+    ``(sinkhorn(C, a, b, ...) * C).sum(-1)`` to float32 rounding; ``out`` is scratch memory of C's
+    shape (the kernel is built in it; its contents are overwritten).
+
+    Returns:
+        The row costs ``(..., n)`` and a `SolverInfo` whose ``value`` is their sum, <C, P*>.
+    """
+    C, Cb, ab, bb, maskb, chunk = _setup(C, a, b, eps=eps, max_iter=max_iter, check_every=check_every,
+                                         omega=omega, method=method, mask=mask)
+    work = None if out is None else _check_out(out, C).view(Cb.shape)
+    rows, it, err = _row_costs(Cb, ab, bb, maskb, chunk, eps=float(eps), max_iter=max_iter, tol=tol,
+                               check_every=check_every, omega=float(omega), method=method, work=work)
+    _warn_unconverged(warn, err, tol, max_iter, eps)
+    info = SolverInfo(iterations=it, marginal_error=err.reshape(C.shape[:-2]), converged=bool((err < tol).all()),
+                      value=rows.sum(-1).reshape(C.shape[:-2]))
+    return rows.reshape(*C.shape[:-2], rows.shape[-1]), info
+
+
+def _row_costs(Cb: Tensor, ab: Tensor, bb: Tensor, blocked: Tensor | None, chunk: int, *, eps: float, max_iter: int,
+               tol: float, check_every: int, omega: float, method: str = "stabilized",
+               work: Tensor | None = None) -> tuple[Tensor, int, Tensor]:
+    """`sinkhorn_row_costs` on validated inputs: costs (B, n, m), weights (B, n) and (B, m) of unit mass,
+    blocked entries (B, n, m) or None, ``chunk`` problems at a time; ``work`` scratch of Cb's shape or None.
+    Returns (row costs (B, n), iterations, marginal errors (B,)). The rewarder calls it directly with the
+    weights it validated once (`_setup` costs about 0.1 ms a call, 4% of an otil states reward)."""
+    B, n, _ = Cb.shape
+    rows = torch.empty(B, n, dtype=Cb.dtype, device=Cb.device)
+    err = torch.empty(B, dtype=Cb.dtype, device=Cb.device)
+    it = 0
+    for s in range(0, B, chunk):
+        sl = slice(s, s + chunk)
+        K, u, v, it_s, err[sl] = _solve(
+            Cb[sl], ab[sl], bb[sl], eps=eps, max_iter=max_iter, tol=tol, check_every=check_every, omega=omega,
+            method=method, blocked=None if blocked is None else blocked[sl], out=None if work is None else work[sl],
+        )
+        K.mul_(Cb[sl])  # K o C; blocked entries and padding stay 0
+        Kv = torch.from_numpy(_mv_numpy(K.numpy(), v.numpy())) if K.device.type == "cpu" else _mv_torch(K, v)
+        rows[sl] = Kv.mul_(u)
+        it = max(it, it_s)
+    return rows, it, err
+
+
+def _setup(C: Tensor, a: Tensor | None, b: Tensor | None, *, eps: float, max_iter: int, check_every: int,
+           omega: float, method: str, mask: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor | None, int]:
+    """Validate a Sinkhorn call; returns (C, C as (B, n, m), a (B, n), b (B, m), blocked entries or None, chunk)."""
     if not (isinstance(eps, (int, float)) and eps > 0 and math.isfinite(eps)):
         raise OTInputError(f"eps must be a positive number, got {eps!r}")
     if max_iter < 1 or check_every < 1:
@@ -412,48 +196,30 @@ def sinkhorn(
         raise OTInputError(f"omega must be a number in [1, 2), got {omega!r}")
     if method not in ("stabilized", "log"):
         raise OTInputError(f"method must be 'stabilized' or 'log', got {method!r}")
-    C, Cb, ab, bb, batch = prepare(C, a, b)
+    C, Cb, ab, bb, _ = prepare(C, a, b)
     maskb = check_mask(mask, C)
     if maskb is not None:
         maskb = maskb.reshape(Cb.shape)
         check_mask_support(maskb, ab, bb)
         maskb = ~maskb  # blocked entries
-    B, n, m = Cb.shape
+    _, n, m = Cb.shape
     # On CPU, batch elements are solved in chunks whose kernel fits in L2, each
     # to its own convergence: the matrix-vector products then run from cache.
     # Measured (10 x 500 x 500 float32, 2-core EPYC, 1 MiB L2): 3x faster
     # than interleaving all demos per iteration. Accelerators take the batch at once.
-    chunk = max(1, _L2_BYTES // (n * m * Cb.element_size())) if Cb.device.type == "cpu" else B
-    if out is None:
-        P = torch.empty_like(Cb)
-    elif not (isinstance(out, Tensor) and out.shape == C.shape and out.dtype == C.dtype and out.device == C.device
-              and out.is_contiguous() and out.data_ptr() != C.data_ptr()):
+    chunk = max(1, _L2_BYTES // (n * m * Cb.element_size())) if Cb.device.type == "cpu" else Cb.shape[0]
+    return C, Cb, ab, bb, maskb, chunk
+
+
+def _check_out(out: Tensor, C: Tensor) -> Tensor:
+    if not (isinstance(out, Tensor) and out.shape == C.shape and out.dtype == C.dtype and out.device == C.device
+            and out.is_contiguous() and out.data_ptr() != C.data_ptr()):
         raise OTInputError(f"out must be a contiguous tensor of C's shape {tuple(C.shape)}, dtype {C.dtype} and "
                            f"device {C.device}, other than C")
-    else:
-        P = out.view(Cb.shape)
-    err = torch.empty(B, dtype=Cb.dtype, device=Cb.device)
-    it = 0
-    for s in range(0, B, chunk):
-        sl = slice(s, s + chunk)
-        Ps, it_s, err[sl] = _solve(
-            Cb[sl], ab[sl], bb[sl], eps=float(eps), max_iter=max_iter, tol=tol,
-            check_every=check_every, omega=float(omega), method=method,
-            blocked=None if maskb is None else maskb[sl], out=P[sl],
-        )
-        if Ps.data_ptr() != P[sl].data_ptr():  # built elsewhere (a rebuilt kernel, the log method)
-            P[sl] = Ps
-        it = max(it, it_s)
-    P = P.reshape(C.shape)
+    return out
+
+
+def _warn_unconverged(warn: bool, err: Tensor, tol: float, max_iter: int, eps: float) -> None:
     if warn and not bool((err < tol).all()):
         warnings.warn(f"sinkhorn stopped at max_iter={max_iter} with marginal error {float(err.max()):.3g} > tol={tol:g} "
-                      f"(eps={eps:g}): raise max_iter or eps", ConvergenceWarning, stacklevel=2)
-    if not return_info:
-        return P
-    info = SolverInfo(
-        iterations=it,  # the most any batch element needed
-        marginal_error=err.reshape(batch),
-        converged=bool((err < tol).all()),
-        value=plan_value(C, P),
-    )
-    return P, info
+                      f"(eps={eps:g}): raise max_iter or eps", ConvergenceWarning, stacklevel=3)

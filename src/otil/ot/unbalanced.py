@@ -34,7 +34,7 @@ from torch import Tensor
 
 from otil.ot._common import ConvergenceWarning, OTInputError, SolverInfo, marginal_error, plan_value, prepare
 from otil.ot.masks import check_mask, check_mask_support
-from otil.ot.sinkhorn import _LOG_FLOOR, _logsumexp_, _safe_log
+from otil.ot._stabilized import _LOG_FLOOR, _logsumexp_, _safe_log
 
 
 def _exponent(tau: float | None, eps: float, name: str) -> float:

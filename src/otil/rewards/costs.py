@@ -26,15 +26,18 @@ def cosine(x: Tensor, y: Tensor, out: Tensor | None = None) -> Tensor:
     # 1 - <xn, yn> in the product's own pass (baddbmm's beta * 1 + alpha * x y^T), then one clamp: measured
     # 2.3x faster than a product followed by negate, add and clamp (10 x 500 x 500, one thread, Intel Xeon);
     # on the 2-core AMD EPYC into a reused 500 x 500 buffer, 176 us against 204 us
-    batch = torch.broadcast_shapes(xn.shape[:-2], yn.shape[:-2])
+    bx, by = xn.shape[:-2], yn.shape[:-2]
+    batch = bx if bx == by else torch.broadcast_shapes(bx, by)  # (a Python-level function: 6 us a call)
     (n, d), m = xn.shape[-2:], yn.shape[-2]
     xb, yb = xn.expand(*batch, n, d).reshape(-1, n, d), yn.expand(*batch, m, d).reshape(-1, m, d)
     one = torch.ones((1, 1, 1), dtype=xb.dtype, device=x.device)
     flat = None if out is None else out.view(-1, n, m)
     C = torch.baddbmm(one, xb, yb.transpose(-1, -2), alpha=-1.0, out=flat).clamp_(0.0, 2.0).reshape(*batch, n, m)
-    zx, zy = nx < _NORM_EPS, ny < _NORM_EPS
-    if bool(zx.any()) and bool(zy.any()):  # two zero vectors are the same point
-        C.masked_fill_(zx & zy.transpose(-1, -2), 0.0)
+    zx = nx < _NORM_EPS
+    if bool(zx.any()):  # two zero vectors are the same point
+        zy = ny < _NORM_EPS
+        if bool(zy.any()):
+            C.masked_fill_(zx & zy.transpose(-1, -2), 0.0)
     return C
 
 

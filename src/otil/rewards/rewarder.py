@@ -26,6 +26,7 @@ weight, which carries no mass; the agent trajectory is never padded.
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from typing import Any
 
@@ -37,6 +38,7 @@ from otil import ot
 from otil.device import check_device
 from otil.memory import available_memory
 from otil.ot import ConvergenceWarning
+from otil.ot.sinkhorn import _row_costs
 from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
 from otil.rewards.config import (
     CONFIG_DEFAULTS, EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, LINEAR_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, PATH_SOLVERS,
@@ -50,6 +52,8 @@ from otil.rewards.preprocess import PREPROCESSORS, Preprocessor, make_preprocess
 from otil.rewards.squash import SQUASHES, squash
 
 _CHUNK_BYTES = 1 << 20  # a CPU chunk's (n, M) float32 costs fit in this (L2 of the machines measured)
+_ROW_COSTS_DEFAULTS = {k: p.default for k, p in inspect.signature(ot.sinkhorn_row_costs).parameters.items()
+                       if k in ("eps", "max_iter", "tol", "check_every", "omega", "method")}
 
 
 class Rewarder:
@@ -221,19 +225,36 @@ class Rewarder:
                                            width=self._expert_mask.shape[-1], device=self.device))
         return self._band[1]
 
-    def _solve(self, C: Tensor, mask: Tensor, band: Tensor | None, out: Tensor | None = None) -> tuple[Tensor, Any]:
-        """The plan (B, n, M) for costs C and demo weights ``mask`` (the solver, masked by ``band`` or unbalanced);
-        a balanced Sinkhorn writes it into ``out`` when given."""
+    def _row_costs(self, C: Tensor, mask: Tensor, band: Tensor | None, out: Tensor | None = None) -> tuple[Tensor, Any]:
+        """sum_j C_ij P_ij (B, n) of the plan P for costs C and demo weights ``mask`` (the solver, masked by
+        ``band`` or unbalanced), and the solve's info. A balanced Sinkhorn gives them without building the plan
+        (`otil.ot.sinkhorn_row_costs`, its kernel in ``out`` when given); other solvers' plans are multiplied
+        by C in place."""
         cfg = self.config
         kw = self._solver_kwargs(C, mask)
         if band is not None:
             kw["mask"] = band
         if cfg.solver == "sinkhorn" and (cfg.tau_a is not None or cfg.tau_b is not None):
             kw.update(tau_a=cfg.tau_a, tau_b=cfg.tau_b)
-            return ot.sinkhorn_unbalanced(C, None, mask, return_info=True, **kw)
-        if cfg.solver == "sinkhorn" and out is not None:
-            kw["out"] = out
-        return getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
+            P, info = ot.sinkhorn_unbalanced(C, None, mask, return_info=True, **kw)
+        elif cfg.solver == "sinkhorn" and band is None and C.dim() == 3:
+            # its own costs and demo weights, valid by construction: the solver's checks are skipped
+            kw = {**_ROW_COSTS_DEFAULTS, **kw}
+            kw.pop("warn")
+            a = torch.full(C.shape[:-1], 1.0 / C.shape[-2], dtype=C.dtype, device=C.device)
+            b = (mask / mask.sum(-1, keepdim=True)).to(C.dtype)
+            chunk = max(1, _CHUNK_BYTES // (C.shape[-2] * C.shape[-1] * C.element_size())) \
+                if C.device.type == "cpu" else C.shape[0]
+            rows, it, err = _row_costs(C, a, b, None, chunk, work=out, **kw)
+            return rows, ot.SolverInfo(iterations=it, marginal_error=err, converged=bool((err < kw["tol"]).all()),
+                                       value=rows.sum(-1))
+        elif cfg.solver == "sinkhorn":
+            return ot.sinkhorn_row_costs(C, None, mask, out=out, **kw)
+        else:
+            P, info = getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
+        if cfg.solver in PATH_SOLVERS:
+            P.div_(C.shape[-2])
+        return P.mul_(C).sum(-1), info  # in place: no third (b, n, M) tensor
 
     @property
     def _chunked(self) -> bool:
@@ -273,12 +294,10 @@ class Rewarder:
             size = sl.stop - sl.start
             C = cost_of(sl, None if work is None else work[0][:size])
             b = None if band is None else band[sl] if demo_of is None else band[demo_of[sl]]
-            P, info = self._solve(C, mask[sl], b, out=None if work is None else work[1][:size])
-            if cfg.solver in PATH_SOLVERS:
-                P.div_(n)
-            pseudo.append(P.mul_(C).sum(-1).neg_())  # Eq. (5), in place: no third (b, n, M) tensor
+            rows, info = self._row_costs(C, mask[sl], b, out=None if work is None else work[1][:size])
+            pseudo.append(rows.neg_())  # Eq. (5)
             infos.append(info)
-            del C, P
+            del C
         if len(infos) == 1:
             return pseudo[0], infos[0]
         info = ot.SolverInfo(
@@ -317,8 +336,6 @@ class Rewarder:
         config's choices applied, as a run's config.json records them (a None in the config means the
         solver's default, which this names). With ``eps_mode="relative"`` ``eps`` is the factor of the
         episode's largest cost."""
-        import inspect
-
         cfg = self.config
         unbalanced = cfg.solver == "sinkhorn" and (cfg.tau_a is not None or cfg.tau_b is not None)
         fn = ot.sinkhorn_unbalanced if unbalanced else getattr(ot, cfg.solver)
