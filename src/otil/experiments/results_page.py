@@ -33,7 +33,7 @@ RESULTS = os.path.join(ROOT, "docs", "results")
 PAGE = os.path.join(ROOT, "docs", "results.md")
 README = os.path.join(ROOT, "README.md")
 #: the README's five rows: (setting, index of the cell in its table, method)
-README_ROWS = (("states", 0, "otil"), ("states", 3, "otil"), ("states", 4, "otil"), ("pixels", 0, None),
+README_ROWS = (("states", 0, "otil"), ("states", 4, "otil"), ("states", 5, "otil"), ("pixels", 0, None),
                ("atari", 0, "otil"))
 
 
@@ -126,8 +126,15 @@ def cells() -> dict[str, list[Cell]]:
                              "SAC 256 lr 3e-4", 8, ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "pwil",
                                                     "dac", "sil", "temporal_ot")),
             from_run_logs("cartpole_swingup", "cartpole_swingup, 100k frames, repeat 2, SAC 256, one update per "
-                          "agent step", 2, {"rl": [f"sac_states_issue43/sac_cartpole_upd1_3seeds/seed_{s}" for s in range(3)],
-                                            "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]},
+                          "agent step (--config states-cpu)", 2,
+                          {"rl": [f"sac_states_issue43/sac_cartpole_upd1_3seeds/seed_{s}" for s in range(3)],
+                           "otil-scale=30": [f"sac_states_issue43/otil_cartpole_states_cpu_scale30/seed_{s}" for s in range(3)],
+                           "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]},
+                          at_frame=100_000),
+            from_run_logs("walker_walk", "walker_walk, 100k frames, SAC 256, one update per agent step (--config "
+                          "states-cpu)", 2,
+                          {"rl": [f"sac_states_issue43/sac_walker_upd1_s{s}" for s in range(3)],
+                           "otil-scale=30": [f"sac_states_issue43/otil_walker_scale30/seed_{s}" for s in range(3)]},
                           at_frame=100_000),
             from_rewards_csv("rewards_runs_walker.csv", "walker_walk", "walker_walk, 300k frames, SAC 256", 2,
                              ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "segment_matching",
