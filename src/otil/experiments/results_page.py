@@ -129,6 +129,7 @@ def cells() -> dict[str, list[Cell]]:
                           "agent step (--config states-cpu)", 2,
                           {"rl": [f"sac_states_issue43/sac_cartpole_upd1_3seeds/seed_{s}" for s in range(3)],
                            "otil-scale=30": [f"sac_states_issue43/otil_cartpole_states_cpu_scale30/seed_{s}" for s in range(3)],
+                           "otil-reward_norm=per_step,scale=1": [f"sac_states_issue43/otil_cartpole_perstep/seed_{s}" for s in range(3)],
                            "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]},
                           at_frame=100_000),
             from_run_logs("walker_walk", "walker_walk, 100k frames, SAC 256, one update per agent step (--config "
