@@ -202,13 +202,16 @@ def _setup(C: Tensor, a: Tensor | None, b: Tensor | None, *, eps: float, max_ite
         maskb = maskb.reshape(Cb.shape)
         check_mask_support(maskb, ab, bb)
         maskb = ~maskb  # blocked entries
-    _, n, m = Cb.shape
-    # On CPU, batch elements are solved in chunks whose kernel fits in L2, each
-    # to its own convergence: the matrix-vector products then run from cache.
-    # Measured (10 x 500 x 500 float32, 2-core EPYC, 1 MiB L2): 3x faster
-    # than interleaving all demos per iteration. Accelerators take the batch at once.
-    chunk = max(1, _L2_BYTES // (n * m * Cb.element_size())) if Cb.device.type == "cpu" else Cb.shape[0]
-    return C, Cb, ab, bb, maskb, chunk
+    return C, Cb, ab, bb, maskb, _chunk_size(Cb)
+
+
+def _chunk_size(Cb: Tensor) -> int:
+    """How many of the (B, n, m) problems to solve at a time. On CPU, chunks whose kernel fits in L2, each to
+    its own convergence: the matrix-vector products then run from cache. Measured (10 x 500 x 500 float32,
+    2-core EPYC, 1 MiB L2): 3x faster than interleaving all demos per iteration. Accelerators take the batch
+    at once."""
+    B, n, m = Cb.shape
+    return max(1, _L2_BYTES // (n * m * Cb.element_size())) if Cb.device.type == "cpu" else B
 
 
 def _check_out(out: Tensor, C: Tensor) -> Tensor:

@@ -38,7 +38,7 @@ from otil import ot
 from otil.device import check_device
 from otil.memory import available_memory
 from otil.ot import ConvergenceWarning
-from otil.ot.sinkhorn import _row_costs
+from otil.ot.sinkhorn import _chunk_size, _row_costs
 from otil.rewards.aggregate import AGGREGATES, aggregate, concat_demos
 from otil.rewards.config import (
     CONFIG_DEFAULTS, EMBEDDINGS, EPS_MODES, GROMOV_SOLVERS, LINEAR_SOLVERS, MASK_SOLVERS, MASKS, SOLVERS, PATH_SOLVERS,
@@ -243,9 +243,7 @@ class Rewarder:
             kw.pop("warn")
             a = torch.full(C.shape[:-1], 1.0 / C.shape[-2], dtype=C.dtype, device=C.device)
             b = (mask / mask.sum(-1, keepdim=True)).to(C.dtype)
-            chunk = max(1, _CHUNK_BYTES // (C.shape[-2] * C.shape[-1] * C.element_size())) \
-                if C.device.type == "cpu" else C.shape[0]
-            rows, it, err = _row_costs(C, a, b, None, chunk, work=out, **kw)
+            rows, it, err = _row_costs(C, a, b, None, _chunk_size(C), work=out, **kw)
             return rows, ot.SolverInfo(iterations=it, marginal_error=err, converged=bool((err < kw["tol"]).all()),
                                        value=rows.sum(-1))
         elif cfg.solver == "sinkhorn":
