@@ -49,8 +49,10 @@ def _label(args: argparse.Namespace) -> int:
         print(f"the labels against the dataset's true rewards, Spearman's rho: {agree['per_episode_return']:+.2f} over "
               f"episode returns, {agree['per_step']:+.2f} over steps")
         if agree["per_episode_return"] < 0:
-            print("warning: these labels rank the dataset's episodes against their true returns; an offline learner "
-                  "is likely to learn the wrong task from them (docs/offline.md: the labellers compared)")
+            print("warning: these labels order the dataset's episodes opposite to their true returns; an offline "
+                  "learner is likely to learn the wrong task from them. Labelling is cheap: compare other presets or "
+                  "preprocessors first (--preset P, --set preprocessor=expert_standardize; docs/offline.md: the "
+                  "labellers compared)")
     return 0
 
 

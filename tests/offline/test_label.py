@@ -181,5 +181,5 @@ def test_otil_label_says_how_the_labels_rank_the_true_returns(tmp_path, capsys, 
     assert main(["label", "--dataset", src, "--demos", SHIPPED_DEMOS, "--out", out, "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert f"Spearman's rho: {sign:+.2f} over episode returns, {sign:+.2f} over steps" in text
-    assert ("warning: these labels rank the dataset's episodes against their true returns" in text) == (sign < 0)
+    assert ("warning: these labels order the dataset's episodes opposite to their true returns" in text) == (sign < 0)
     assert label_record(out)["agreement_with_true_rewards"]["per_episode_return"] == pytest.approx(sign)
