@@ -135,7 +135,9 @@ def cells() -> dict[str, list[Cell]]:
             from_run_logs("walker_walk", "walker_walk, 100k frames, SAC 256, one update per agent step (--config "
                           "states-cpu)", 2,
                           {"rl": [f"sac_states_issue43/sac_walker_upd1_s{s}" for s in range(3)],
-                           "otil-scale=30": [f"sac_states_issue43/otil_walker_scale30/seed_{s}" for s in range(3)]},
+                           "otil-scale=30": [f"sac_states_issue43/otil_walker_scale30/seed_{s}" for s in range(3)],
+                           "otil-reward_norm=running,scale=1": [f"sac_states_issue43/otil_walker_running/seed_{s}"
+                                                                for s in range(3)]},
                           at_frame=100_000),
             from_rewards_csv("rewards_runs_walker.csv", "walker_walk", "walker_walk, 300k frames, SAC 256", 2,
                              ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "segment_matching",
