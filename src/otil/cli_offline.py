@@ -51,8 +51,8 @@ def _label(args: argparse.Namespace) -> int:
         if agree["per_episode_return"] < 0:
             print("warning: these labels order the dataset's episodes opposite to their true returns; an offline "
                   "learner is likely to learn the wrong task from them. Labelling is cheap: compare other presets or "
-                  "preprocessors first (--preset P, --set preprocessor=expert_standardize; docs/offline.md: the "
-                  "labellers compared)")
+                  "preprocessors first (--preset P, --set preprocessor=NAME; docs/offline.md: the labellers "
+                  "compared)")
     return 0
 
 
