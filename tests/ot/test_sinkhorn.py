@@ -81,7 +81,7 @@ def test_large_omega_is_rolled_back_not_diverging(rng):
 
 def test_huge_cost_scale_is_finite():
     C = torch.tensor([[0.0, 1e4], [1e4, 0.0]], dtype=torch.float32)
-    P = sinkhorn(C, eps=0.01)
+    P = sinkhorn(C, eps=0.01, tol=1e-6)  # assert_close: 1e-5
     torch.testing.assert_close(P, torch.tensor([[0.5, 0.0], [0.0, 0.5]]))
 
 
@@ -162,3 +162,51 @@ def test_row_costs_are_the_plans_row_sums_of_c_times_p(rng, method):
     assert isinstance(r_np, np.ndarray) and r_np.shape == (B, n) and isinstance(info_np.value, np.ndarray)
     with pytest.raises(OTInputError, match="out must be"):
         sinkhorn_row_costs(C32, None, b32, out=torch.empty(2, 2))
+
+
+def _shipped_demo_costs(task: str) -> list[torch.Tensor]:
+    """Demo 0 of a shipped set against each other demo: the otil preset's agent-standardised cosine costs."""
+    import os
+
+    from otil.data import load_demos
+    from otil.experiments.grid import DEMO_DIR
+
+    obs = [np.asarray(o, np.float32) for o in load_demos(os.path.join(DEMO_DIR, f"{task}.npz")).observations]
+    m, s = obs[0].mean(0), obs[0].std(0)
+    s = np.where(s < 1e-6, 1.0, s)
+    x = torch.tensor((obs[0] - m) / s)
+    return [cosine_cost(x[None], torch.tensor((d - m) / s)[None]) for d in obs[1:]]
+
+
+def test_the_reported_marginal_error_is_the_returned_plans():
+    # A kernel rebuilt from the potentials after a block used to return the stale error of the block's iterate
+    # (a hopper_stand demo: 2e-4 reported, 4.6e-2 in the plan, 40% of one demo's OT cost missing).
+    for C in _shipped_demo_costs("hopper_stand_sb3"):
+        P, info = sinkhorn(C, eps=0.01, return_info=True, warn=False)
+        n, m = C.shape[-2:]
+        true_err = float((P.sum(-1) - 1 / n).abs().sum() + (P.sum(-2) - 1 / m).abs().sum())
+        assert true_err == pytest.approx(float(info.marginal_error.max()), rel=1e-3, abs=1e-6)
+        assert info.converged and true_err < 1e-3
+
+
+def test_omega_raised_from_the_rate_is_faster_on_slow_demo_sets_and_same_answer(monkeypatch):
+    from otil.ot import _stabilized
+
+    costs = [C.double() for C in _shipped_demo_costs("walker_walk")[:4]]  # float64: no rounding floor at tol
+    fixed, adaptive = [], []
+    for flag, out in ((False, fixed), (True, adaptive)):
+        monkeypatch.setattr(_stabilized, "_ADAPT", flag)
+        out.extend(sinkhorn(C, eps=0.01, tol=1e-6, max_iter=20_000, return_info=True) for C in costs)
+    assert sum(i.iterations for _, i in adaptive) < 0.75 * sum(i.iterations for _, i in fixed)
+    for (P1, _), (P2, _) in zip(fixed, adaptive):
+        assert (P1 - P2).abs().sum() < 1e-5
+
+
+def test_checks_are_spaced_by_the_observed_rate():
+    from otil.ot._stabilized import _next_block
+
+    assert _next_block((0, float("inf")), (5, 0.5), 1e-3, 5) == 5  # no rate yet
+    assert _next_block((10, 1e-1), (20, 1e-2), 1e-3, 5) == 10  # 10x per 10 iterations: 10 more
+    assert _next_block((10, 1e-1), (20, 1e-1 * 0.9**10), 1e-3, 5) == 20  # slower: capped at the 20 done
+    assert _next_block((10, 1e-2), (20, 2e-2), 1e-3, 5) == 5  # error rose: back to check_every
+    assert _next_block((10, 1e-2), (20, 1.1e-3), 1e-3, 5) == 1

@@ -23,7 +23,10 @@ and omega is halved towards 1, so the iteration never diverges. With the
 default omega = 1.7 the solver reaches a given marginal error at eps = 0.01 in
 about 5x fewer iterations than plain Sinkhorn; 1.6 to 1.8 was best on every
 cost structure we measured (smooth trajectories, Gaussian clouds, squared
-euclidean, a demo against itself), see docs/benchmarks.md.
+euclidean, a demo against itself), see docs/benchmarks.md. omega is then raised
+from the convergence rate seen between checks (`_raise_omega`): problems that
+converge slowly (many demo sets) want 1.85-1.9. The checks themselves are spaced
+by extrapolating that rate to ``tol`` (`_next_block`).
 """
 
 from __future__ import annotations
@@ -233,8 +236,13 @@ def _solve(
     w = float(omega)
     prev_err = math.inf
     err = torch.full_like(a[..., 0], math.inf)
+    block, last = check_every, (0, math.inf)
+    adapt = w > 1.0 and _ADAPT
+    w_good = w  # the largest omega whose block lowered the error
+    # below this the error's decay is set by rounding, not by the iteration: the rate says nothing about omega
+    rounding = 1e3 * torch.finfo(C.dtype).eps
     while it < max_iter:
-        steps = min(check_every, max_iter - it)
+        steps = min(block, max_iter - it)
         it += steps
         # Overflow inside a diverging block is detected below and rolled back.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -244,8 +252,10 @@ def _solve(
             umin, vmin = xp.amin(un, -1), xp.amin(vn, -1)
             ok = bool(xp.isfinite(err_x).all()) and bool(umin.min() > 0) and bool(vmin.min() > 0)
         block_err = float(err_x.max()) if ok else math.inf
-        if ok and not (w > 1.0 and block_err > prev_err):
+        if ok and not (w > 1.0 and block_err > prev_err * (_SLACK if w > w_good else 1.0)):
             u, v, Kv, err = un, vn, Kvn, as_t(err_x)
+            if block_err <= prev_err:
+                w_good = w
             # u c, v / c is the same plan: balance the two (their largest entries equal) so that neither drifts
             # towards overflow; K v scales with v
             lumax, lvmax, lumin = xp.log(umax), xp.log(vmax), xp.log(umin)
@@ -266,13 +276,20 @@ def _solve(
                 else:
                     K = _kernel(alpha, beta, C, eps, blocked)
                     _zero_padding_(K, keep_r, keep_c)
-                    drift = 0.0
                 Kx = K.numpy() if cpu else K
                 u, v = xp.ones_like(a_x), xp.ones_like(b_x)
                 Kv = mv(Kx, v)
+                if drift >= _REBUILD:
+                    # The iterate was on a kernel whose floored entries had grown (by up to e^drift, and by the
+                    # block's own growth within it); the rebuilt kernel is exact, so its error is what counts.
+                    # Measured on a shipped hopper demo: 2e-4 before the rebuild, 4.6e-2 after.
+                    err = as_t(xp.abs(Kv - a_x).sum(-1) + xp.abs(mvT(Kx, u) - b_x).sum(-1))  # u = v = 1
+                    drift = 0.0
         elif w > 1.0:
             # Roll the block back (u, v, K v and K are untouched), relax omega.
-            w = 1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0
+            w = w_good if w > w_good else (1.0 if w < 1.1 else 1.0 + (w - 1.0) / 2.0)
+            w_good = w
+            block, adapt = check_every, False
             continue
         else:  # plain Sinkhorn failed in float arithmetic: log-domain steps from the last good potentials
             la, lb = _safe_log(a), _safe_log(b)
@@ -287,7 +304,58 @@ def _solve(
         prev_err = float(err.max())
         if prev_err < tol:
             break
+        block = _next_block(last, (it, prev_err), tol, check_every)
+        if adapt and prev_err > rounding:
+            w = _raise_omega(last, (it, prev_err), w)
+        last = (it, prev_err)
     return K, as_t(u), as_t(v), it, err
+
+
+_ADAPT = True  # raise omega from the observed rate (False: the fixed omega of before, for A/B measurements)
+_OMEGA_MAX = 1.95
+_SLACK = 2.0  # the first block after omega was raised may raise the error this much (a transient) before it is rolled back
+
+
+def _raise_omega(last: tuple[int, float], now: tuple[int, float], w: float) -> float:
+    """omega for the next block, from the rate lambda per iteration between the last two checks.
+
+    Young's relation for over-relaxation, (lambda + omega - 1)^2 = lambda omega^2 mu^2, gives the rate mu^2
+    of plain Sinkhorn, and omega* = 2 / (1 + sqrt(1 - mu^2)) is the best factor for it (Thibault et al. 2017,
+    Sec. 3; Lehmann et al. 2022, "A note on overrelaxation in the Sinkhorn algorithm"). Where lambda is at
+    most about omega - 1, omega is at or above the optimum and is kept. omega is only raised (at most to
+    _OMEGA_MAX), and `_solve` returns to the last omega that lowered the error once a raised one does not.
+    Measured on the shipped demo sets (each demo against the other 9, otil preset): 1.6x-2.3x fewer
+    iterations on walker, cheetah, cartpole and finger demos, the same on the synthetic headline and reacher.
+    """
+    (j, e_j), (k, e_k) = last, now
+    if not (0.0 < e_k < e_j < math.inf) or k <= j:
+        return w
+    lam = math.exp((math.log(e_k) - math.log(e_j)) / (k - j))
+    if lam <= w - 1.0 + 0.02:
+        return w
+    mu2 = min((lam + w - 1.0) ** 2 / (lam * w * w), 1.0)
+    return max(w, min(2.0 / (1.0 + math.sqrt(1.0 - mu2)), _OMEGA_MAX))
+
+
+def _next_block(last: tuple[int, float], now: tuple[int, float], tol: float, check_every: int) -> int:
+    """Iterations before the next convergence check: Sinkhorn's marginal error falls about geometrically
+    (linear convergence, Franklin and Lorenz 1989), so the rate between the last two checks, e_k / e_j =
+    rho^(k - j), predicts the n with e_k rho^n = tol. Capped at the iterations done so far (a block that must
+    be rolled back costs at most as much again), and ``check_every`` while the error does not fall.
+
+    A check (marginal error, scaling extremes, balancing) costs about one iteration's two products at
+    T = 500, so fixed checks every 5 iterations were a seventh of a solve; and the last fixed block
+    overshot tol by 2.5 iterations on average. Measured: docs/benchmarks/rewarder.md (2026-12-21).
+    """
+    (j, e_j), (k, e_k) = last, now
+    cap = max(check_every, k)
+    if not (0.0 < e_k < e_j < math.inf) or k <= j:
+        return check_every
+    if tol <= 0.0:
+        return cap
+    log_rho = (math.log(e_k) - math.log(e_j)) / (k - j)
+    n = math.ceil((math.log(tol) - math.log(e_k)) / log_rho - 1e-9)
+    return int(min(max(n, 1), cap))
 
 
 _ABSORB = 15.0  # absorb the scalings once max log u + max log v (what a floored entry may grow by) exceeds this

@@ -69,9 +69,12 @@ def sinkhorn(
         eps: entropic regularisation, absolute (as POT's ``reg``).
         max_iter: iteration cap.
         tol: stop once every batch element's marginal error
-            ``|P 1 - a|_1 + |P^T 1 - b|_1`` is below this (checked every
-            ``check_every`` iterations). float32 bottoms out near 1e-6.
-        omega: over-relaxation factor in [1, 2); 1 is plain Sinkhorn (module doc).
+            ``|P 1 - a|_1 + |P^T 1 - b|_1`` is below this. float32 bottoms out near 1e-6.
+        check_every: iterations before each of the first two convergence checks; later checks are spaced
+            by extrapolating the error's geometric decay to ``tol`` (at most doubling the iterations done).
+        omega: over-relaxation factor in [1, 2); 1 is plain Sinkhorn. Above 1 it is the starting factor,
+            raised from the observed convergence rate (Young's relation) up to 1.95, and lowered back
+            when a raised factor does not lower the error (`otil.ot._stabilized`).
         method: "stabilized" (default, fast) or "log" (logsumexp updates only).
         return_info: also return a `SolverInfo`.
         warn: a `ConvergenceWarning` when ``max_iter`` is reached with
