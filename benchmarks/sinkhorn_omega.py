@@ -2,8 +2,8 @@
 
 Run:  python benchmarks/sinkhorn_omega.py [--reps 7] [--threads 1]
 
-For each shipped demo set (demo 0 as the agent, the other demos as demos) and the synthetic headline problem of
-benchmarks/rewarder.py: one `make_rewarder("otil", ...)` call with `otil.ot._stabilized._ADAPT` off (omega fixed
+For each shipped demo set (demo 0 as the agent, the other demos as demos) and a synthetic problem like benchmarks/rewarder.py's headline
+(`trajectory`, agent seed 0, demos seeds 1-10; the headline's are 1000 and 0-9): one `make_rewarder("otil", ...)` call with `otil.ot._stabilized._ADAPT` off (omega fixed
 at 1.7, as before 2026-12-21) and on, interleaved, the fastest of ``--reps`` calls each; the solver iterations
 (the most any demo needed); and each reward's largest difference to a tight solve
 (tol 1e-6), relative to the largest reward. Prints a Markdown table with the speed ratio.
@@ -39,7 +39,7 @@ def main() -> None:
     from otil.rewards import make_rewarder
     from rewarder import trajectory
 
-    cases = {"synthetic (rewarder.py's headline)": (trajectory(500, 24, 0), [trajectory(500, 24, i + 1) for i in range(10)])}
+    cases = {"synthetic (agent seed 0, demos seeds 1-10)": (trajectory(500, 24, 0), [trajectory(500, 24, i + 1) for i in range(10)])}
     for f in sorted(os.listdir(DEMO_DIR)):
         obs = [np.asarray(o, np.float32) for o in load_demos(os.path.join(DEMO_DIR, f)).observations]
         cases[f[:-4]] = (obs[0], obs[1:])

@@ -3,7 +3,8 @@
 Run:  git show REV:src/otil/ot/_stabilized.py > /tmp/old_stabilized.py
       python benchmarks/solver_ab.py /tmp/old_stabilized.py [--reps 15]
 
-One `make_rewarder("otil", ...)` call on the synthetic headline problem of benchmarks/rewarder.py and on each of
+One `make_rewarder("otil", ...)` call on a synthetic problem like benchmarks/rewarder.py's headline (agent seed 0,
+demos seeds 1-10) and on each of
 the cartpole, walker and cheetah demo sets (demo 0 as the agent), with the old file's `_solve` and the current one
 swapped in turn into `otil.ot.sinkhorn`, and ROT's loop (benchmarks/rewarder.py's `rot_loop`) beside them; the
 fastest and the median of ``--reps`` interleaved calls, and the ratios.

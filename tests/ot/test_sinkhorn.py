@@ -203,10 +203,13 @@ def test_omega_raised_from_the_rate_is_faster_on_slow_demo_sets_and_same_answer(
 
 
 def test_checks_are_spaced_by_the_observed_rate():
-    from otil.ot._stabilized import _next_block
+    from otil.ot._stabilized import _log_rate, _next_block
 
-    assert _next_block((0, float("inf")), (5, 0.5), 1e-3, 5) == 5  # no rate yet
-    assert _next_block((10, 1e-1), (20, 1e-2), 1e-3, 5) == 10  # 10x per 10 iterations: 10 more
-    assert _next_block((10, 1e-1), (20, 1e-1 * 0.9**10), 1e-3, 5) == 20  # slower: capped at the 20 done
-    assert _next_block((10, 1e-2), (20, 2e-2), 1e-3, 5) == 5  # error rose: back to check_every
-    assert _next_block((10, 1e-2), (20, 1.1e-3), 1e-3, 5) == 1
+    def nb(last, now):
+        return _next_block(_log_rate(last, now), now[0], now[1], 1e-3, 5)
+
+    assert nb((0, float("inf")), (5, 0.5)) == 5  # no rate yet
+    assert nb((10, 1e-1), (20, 1e-2)) == 10  # 10x per 10 iterations: 10 more
+    assert nb((10, 1e-1), (20, 1e-1 * 0.9**10)) == 20  # slower: capped at the 20 done
+    assert nb((10, 1e-2), (20, 2e-2)) == 5  # error rose: back to check_every
+    assert nb((10, 1e-2), (20, 1.1e-3)) == 1

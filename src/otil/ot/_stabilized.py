@@ -304,9 +304,10 @@ def _solve(
         prev_err = float(err.max())
         if prev_err < tol:
             break
-        block = _next_block(last, (it, prev_err), tol, check_every)
-        if adapt and prev_err > rounding:
-            w = _raise_omega(last, (it, prev_err), w)
+        log_rate = _log_rate(last, (it, prev_err))
+        block = _next_block(log_rate, it, prev_err, tol, check_every)
+        if adapt and prev_err > rounding and log_rate is not None:
+            w = _raise_omega(math.exp(log_rate), w)
         last = (it, prev_err)
     return K, as_t(u), as_t(v), it, err
 
@@ -316,7 +317,15 @@ _OMEGA_MAX = 1.95
 _SLACK = 2.0  # the first block after omega was raised may raise the error this much (a transient) before it is rolled back
 
 
-def _raise_omega(last: tuple[int, float], now: tuple[int, float], w: float) -> float:
+def _log_rate(last: tuple[int, float], now: tuple[int, float]) -> float | None:
+    """log of the marginal error's decay per iteration between two checks (iteration, error); None unless it fell."""
+    (j, e_j), (k, e_k) = last, now
+    if not (0.0 < e_k < e_j < math.inf) or k <= j:
+        return None
+    return (math.log(e_k) - math.log(e_j)) / (k - j)
+
+
+def _raise_omega(lam: float, w: float) -> float:
     """omega for the next block, from the rate lambda per iteration between the last two checks.
 
     Young's relation for over-relaxation, (lambda + omega - 1)^2 = lambda omega^2 mu^2, gives the rate mu^2
@@ -327,33 +336,27 @@ def _raise_omega(last: tuple[int, float], now: tuple[int, float], w: float) -> f
     Measured on the shipped demo sets (each demo against the other 9, otil preset): 1.6x-2.3x fewer
     iterations on walker, cheetah, cartpole and finger demos, the same on the synthetic headline and reacher.
     """
-    (j, e_j), (k, e_k) = last, now
-    if not (0.0 < e_k < e_j < math.inf) or k <= j:
-        return w
-    lam = math.exp((math.log(e_k) - math.log(e_j)) / (k - j))
     if lam <= w - 1.0 + 0.02:
         return w
     mu2 = min((lam + w - 1.0) ** 2 / (lam * w * w), 1.0)
     return max(w, min(2.0 / (1.0 + math.sqrt(1.0 - mu2)), _OMEGA_MAX))
 
 
-def _next_block(last: tuple[int, float], now: tuple[int, float], tol: float, check_every: int) -> int:
+def _next_block(log_rho: float | None, k: int, e_k: float, tol: float, check_every: int) -> int:
     """Iterations before the next convergence check: Sinkhorn's marginal error falls about geometrically
     (linear convergence, Franklin and Lorenz 1989), so the rate between the last two checks, e_k / e_j =
-    rho^(k - j), predicts the n with e_k rho^n = tol. Capped at the iterations done so far (a block that must
+    rho^(k - j) (``log_rho``, None unless the error fell), predicts the n with e_k rho^n = tol at iteration k. Capped at the iterations done so far (a block that must
     be rolled back costs at most as much again), and ``check_every`` while the error does not fall.
 
     A check (marginal error, scaling extremes, balancing) costs about one iteration's two products at
     T = 500, so fixed checks every 5 iterations were a seventh of a solve; and the last fixed block
     overshot tol by 2.5 iterations on average. Measured: docs/benchmarks/rewarder.md (2026-12-21).
     """
-    (j, e_j), (k, e_k) = last, now
     cap = max(check_every, k)
-    if not (0.0 < e_k < e_j < math.inf) or k <= j:
+    if log_rho is None:
         return check_every
     if tol <= 0.0:
         return cap
-    log_rho = (math.log(e_k) - math.log(e_j)) / (k - j)
     n = math.ceil((math.log(tol) - math.log(e_k)) / log_rho - 1e-9)
     return int(min(max(n, 1), cap))
 
