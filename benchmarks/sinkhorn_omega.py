@@ -2,9 +2,10 @@
 
 Run:  python benchmarks/sinkhorn_omega.py [--reps 7] [--threads 1]
 
-For each shipped demo set (demo 0 as the agent, the other demos as demos) and a synthetic problem like benchmarks/rewarder.py's headline
-(`trajectory`, agent seed 0, demos seeds 1-10; the headline's are 1000 and 0-9): one `make_rewarder("otil", ...)` call with `otil.ot._stabilized._ADAPT` off (omega fixed
-at 1.7, as before 2026-12-21) and on, interleaved, the fastest of ``--reps`` calls each; the solver iterations
+For each shipped demo set (demo 0 as the agent, the other demos as demos) and a synthetic problem like
+benchmarks/rewarder.py's headline (`trajectory`, agent seed 0, demos seeds 1-10; the headline's are 1000 and
+0-9): one `make_rewarder("otil", ...)` call with `otil.ot._stabilized._ADAPT` off (omega fixed at 1.7, as
+before 2026-12-21) and on, interleaved, the fastest of ``--reps`` calls each; the solver iterations
 (the most any demo needed); and each reward's largest difference to a tight solve
 (tol 1e-6), relative to the largest reward. Prints a Markdown table with the speed ratio.
 """

@@ -345,8 +345,9 @@ def _raise_omega(lam: float, w: float) -> float:
 def _next_block(log_rho: float | None, k: int, e_k: float, tol: float, check_every: int) -> int:
     """Iterations before the next convergence check: Sinkhorn's marginal error falls about geometrically
     (linear convergence, Franklin and Lorenz 1989), so the rate between the last two checks, e_k / e_j =
-    rho^(k - j) (``log_rho``, None unless the error fell), predicts the n with e_k rho^n = tol at iteration k. Capped at the iterations done so far (a block that must
-    be rolled back costs at most as much again), and ``check_every`` while the error does not fall.
+    rho^(k - j) (``log_rho``: `_log_rate`, None unless the error fell), predicts the n with e_k rho^n = tol
+    at iteration k. Capped at the iterations done so far (a block that must be rolled back costs at most as
+    much again), and ``check_every`` while the error does not fall.
 
     A check (marginal error, scaling extremes, balancing) costs about one iteration's two products at
     T = 500, so fixed checks every 5 iterations were a seventh of a solve; and the last fixed block
