@@ -72,15 +72,16 @@ demos: setup
 	  --frames 1000000 --seeds 0 --out experts/cheetah_run --no-progress
 	$(BIN)/otil expert --env dmc:finger_spin --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
 	  --agent std_schedule_steps=100000 --frames 500000 --seeds 0 --out experts/finger_spin --no-progress
+	$(BIN)/otil rl --config states-cpu --env dmc:reacher_easy --frames 150000 --seeds 0,1 --out experts/reacher_easy --no-progress
 	$(BIN)/otil rl --env atari:Freeway --frames 450000 --seed-frames 80000 --agent eps_frames=250000 \
 	  --eval-every 100000 --eval-episodes 3 --checkpoint-every 500000 --seed 0 --out experts/Freeway --no-progress
 	$(BIN)/otil export policy --run experts/Freeway --out data/experts/Freeway --overwrite  # its demos: 8 MB, made on demand
 	# ship each expert policy-only (config, curve, summary and the networks acting needs: 0.3 MB, not 3.5 MB)
 	$(BIN)/otil export policy --run experts/cartpole_swingup --out data/experts/cartpole_swingup --overwrite
-	for t in walker_walk cheetah_run finger_spin; do \
+	for t in walker_walk cheetah_run finger_spin reacher_easy; do \
 	  $(BIN)/otil export policy --run experts/$$t/seed_0 --out data/experts/$$t --overwrite || exit 1; done
 	$(BIN)/otil demos --expert data/experts/cartpole_swingup --num 10 --pixels --out src/otil/shipped/cartpole_swingup.npz --overwrite  # data/demos links here
-	for t in walker_walk cheetah_run finger_spin; do \
+	for t in walker_walk cheetah_run finger_spin reacher_easy; do \
 	  $(BIN)/otil demos --expert data/experts/$$t --num 10 --out data/demos/$$t.npz --overwrite || exit 1; done
 
 clean:

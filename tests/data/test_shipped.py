@@ -13,6 +13,7 @@ DEMOS = os.path.join(ROOT, "demos", "cartpole_swingup.npz")
 WALKER_MIN = 900  # issue 23: the DDPG expert of 2026-12-17 (965 at 300k frames), demos 950-989
 CHEETAH_MIN = 750  # issue 23: the DDPG expert of 2026-12-17 (821 at 1M frames), demos 795-827
 FINGER_MIN = 780  # issue 23: the DDPG expert of 2026-12-18 (821 at 500k frames), demos 788-837 (mean 817: target 800)
+REACHER_MIN = 900  # issue 42: the states-cpu SAC expert of 2026-12-24 (970 at 150k frames), demos 933-1000
 
 
 def test_shipped_demos_load_for_states_and_pixels():
@@ -56,9 +57,19 @@ def test_shipped_finger_demos_are_states_of_their_expert():
     assert len(old) == 10 and 740 < old.returns.mean() < 790  # the earlier benchmarks' demos, kept to rerun them
 
 
+def test_shipped_reacher_easy_demos_are_states_of_their_expert():
+    """Issue 42's second pixel task: the set ships states only; its 64-px frames are rendered on demand."""
+    d = load_demos(os.path.join(ROOT, "demos", "reacher_easy.npz"), obs="states", env_id="dmc:reacher_easy")
+    assert len(d) == 10 and d.observations[0].shape == (501, 6)
+    assert d.returns.min() >= REACHER_MIN and "pixels" not in d.meta["kinds"]
+    made = d.meta["made_by"]
+    assert made["expert_backbone"] == "sac" and made["expert_frames"] == 150_000
+
+
 # the cartpole expert meets issue 3's goal (800), walker and cheetah issue 23's (900 and 750)
 @pytest.mark.parametrize(("task", "least"), [("cartpole_swingup", 800), ("walker_walk", WALKER_MIN),
-                                             ("cheetah_run", CHEETAH_MIN), ("finger_spin", FINGER_MIN)])
+                                             ("cheetah_run", CHEETAH_MIN), ("finger_spin", FINGER_MIN),
+                                             ("reacher_easy", REACHER_MIN)])
 def test_shipped_experts_reach_their_level(task, least):
     from otil.envs import make
     from otil.train.run import run_env_kwargs
