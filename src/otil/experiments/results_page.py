@@ -32,9 +32,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.a
 RESULTS = os.path.join(ROOT, "docs", "results")
 PAGE = os.path.join(ROOT, "docs", "results.md")
 README = os.path.join(ROOT, "README.md")
-#: the README's five rows: (setting, index of the cell in its table, method)
-README_ROWS = (("states", 0, "otil"), ("states", 4, "otil"), ("states", 5, "otil"), ("pixels", 0, None),
-               ("atari", 0, "otil"))
+#: the README's five rows: (setting, index of the cell in its table, method); its column is OTIL's, so each
+#: method is an OTIL run (the pixel row: the best pixel preset)
+README_ROWS = (("states", 0, "otil"), ("states", 4, "otil"), ("states", 5, "otil"),
+               ("pixels", 0, "otil --preprocessor tcn_encoder"), ("atari", 0, "otil"))
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,9 @@ def readme_table(groups: dict[str, list[Cell]]) -> str:
              "|---|---:|---:|---:|"]
     for setting, i, method in README_ROWS:
         cell = groups[setting][i]
-        method = method or next(m for m in cell.runs if m != "rl")
+        if not method.startswith("otil") or method not in cell.runs:
+            raise ValueError(f"README row {setting}/{cell.task}: {method!r} is not one of its OTIL runs "
+                             f"({', '.join(m for m in cell.runs if m.startswith('otil'))})")
         rets, rl = cell.runs[method], cell.runs["rl"]
         pub = published(setting, cell.task, cell.frames)
         seeds = f", {len(rets)} seed{'s' if len(rets) > 1 else ''}"
