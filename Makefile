@@ -72,7 +72,8 @@ demos: setup
 	  --frames 1000000 --seeds 0 --out experts/cheetah_run --no-progress
 	$(BIN)/otil expert --env dmc:finger_spin --backbone ddpg --hidden-dim 256 --lr 3e-4 --seed-frames 4000 \
 	  --agent std_schedule_steps=100000 --frames 500000 --seeds 0 --out experts/finger_spin --no-progress
-	$(BIN)/otil rl --config states-cpu --env dmc:reacher_easy --frames 150000 --seeds 0,1 --out experts/reacher_easy --no-progress
+	$(BIN)/otil rl --config states-cpu --env dmc:reacher_easy --frames 150000 --eval-every 10000 --checkpoint-every 10000 \
+	  --seeds 0,1 --out experts/reacher_easy --no-progress
 	$(BIN)/otil rl --env atari:Freeway --frames 450000 --seed-frames 80000 --agent eps_frames=250000 \
 	  --eval-every 100000 --eval-episodes 3 --checkpoint-every 500000 --seed 0 --out experts/Freeway --no-progress
 	$(BIN)/otil export policy --run experts/Freeway --out data/experts/Freeway --overwrite  # its demos: 8 MB, made on demand
