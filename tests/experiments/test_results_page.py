@@ -35,14 +35,14 @@ def test_a_changed_csv_makes_the_page_disagree(tmp_path, monkeypatch, capsys):
 
 def test_the_readme_shows_otil_runs_only(monkeypatch):
     """Its column is OTIL's: a true-reward variant (the float32 DrQ-v2 run) once stood in the pixel row."""
-    table = rp.readme_table(rp.cells())
-    pixel = next(line for line in table.splitlines() if ", pixels (" in line)
-    cell = rp.cells()["pixels"][0]
+    groups = rp.cells()
+    pixel = next(line for line in rp.readme_table(groups).splitlines() if ", pixels (" in line)
+    cell = groups["pixels"][0]
     tcn = cell.runs["otil --preprocessor tcn_encoder"]
     assert pixel.split("|")[2].strip() == f"{rp.score(sum(tcn) / len(tcn), cell):.2f}"
     monkeypatch.setattr(rp, "README_ROWS", (("pixels", 0, "rl in float32 (--agent precision=float32)"),))
     with pytest.raises(ValueError, match="not one of its OTIL runs"):
-        rp.readme_table(rp.cells())
+        rp.readme_table(groups)
 
 
 def test_a_score_is_zero_at_random_play_and_one_at_the_demos():
