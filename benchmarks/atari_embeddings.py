@@ -22,6 +22,10 @@ demonstrator's side:
   Section 2.2: features of what the agent controls), on ``--random-episodes`` episodes of random play (the
   seed phase of a run; the agent's own actions, never the demonstrator's). Its held-out accuracy is printed
   (chance 1/3 on Freeway's three actions).
+- ``motion``: the ``motion_encoder`` preprocessor's network (`otil.rewards.motion`): an inverse-dynamics model
+  on one observation, the action a_{t-1} from the difference of o_t's newest frame to the frame before it
+  (both in o_t's stack: what the last action moved), through an MLP whose 50-d layer is the embedding,
+  trained on the same random play (``--motion-steps``).
 """
 
 from __future__ import annotations
@@ -96,6 +100,20 @@ def train_inverse(episodes: list[tuple[np.ndarray, np.ndarray]], num_actions: in
     return enc.eval().requires_grad_(False), acc
 
 
+def _motion(episodes: list[tuple[np.ndarray, np.ndarray]], num_actions: int, steps: int) -> tuple[nn.Module, float]:
+    """The ``motion_encoder`` preprocessor's network (`otil.rewards.motion`) on (o_{t+1}, a_t) of ``episodes``."""
+    from otil.rewards.motion import train_motion
+
+    net, info = train_motion(np.concatenate([obs[1:] for obs, _ in episodes]),
+                             np.concatenate([act for _, act in episodes]), frame_channels=1, discrete=True,
+                             num_actions=num_actions, steps=steps, seed=0)
+    return net, info["heldout_accuracy"]
+
+
+def _with_acc(trained: tuple[nn.Module, float]) -> tuple[nn.Module, str]:
+    return trained[0], f" (held-out accuracy {trained[1]:.2f})"
+
+
 def main() -> None:
     from otil import envs
     from otil.agents.dqn import NatureEncoder
@@ -109,8 +127,10 @@ def main() -> None:
     ap.add_argument("--env", default="atari:Freeway")
     ap.add_argument("--expert", default="data/experts/Freeway", help="the run whose epsilon-greedy play is scored")
     ap.add_argument("--inverse-steps", type=int, default=1500, help="inverse-dynamics training steps (batch 128)")
+    ap.add_argument("--motion-steps", type=int, default=4000, help="the motion model's training steps (batch 128)")
     ap.add_argument("--random-episodes", type=int, default=10, help="random-play episodes it trains on")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--only", nargs="+", help="screen these candidates only (default: all)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     demos = load_demos(args.demos, "pixels", env_id=args.env)
@@ -123,13 +143,23 @@ def main() -> None:
           f"{', '.join(f'{e:g}' for e in EPSILONS)}; true returns {', '.join(f'{r:g}' for r in true)}")
     random_play = [play(env, policy, 1.0, rng, 5000 + k)[:2] for k in range(args.random_episodes)]
 
-    torch.manual_seed(0)
-    tcn, _ = train_tcn([np.asarray(d) for d in demos.observations], steps=400, seed=0, arch="nature")
-    torch.manual_seed(0)
-    inverse, acc = train_inverse(random_play, int(env.action_space.n), args.inverse_steps)
-    candidates = {"random": NatureEncoder(demos.observations[0].shape[1]), "tcn": tcn, "tcn_conv": tcn.conv,
-                  "pool4": Pool(4), "pool2": Pool(2), "pool4_diff": Pool(4, diff=True),
-                  f"inverse (held-out accuracy {acc:.2f})": inverse}
+    n_act = int(env.action_space.n)
+    builders = {
+        "random": lambda: (NatureEncoder(demos.observations[0].shape[1]), ""),
+        "tcn": lambda: (train_tcn([np.asarray(d) for d in demos.observations], steps=400, seed=0, arch="nature")[0], ""),
+        "tcn_conv": lambda: (builders["tcn"]()[0].conv, ""),
+        "pool4": lambda: (Pool(4), ""), "pool2": lambda: (Pool(2), ""), "pool4_diff": lambda: (Pool(4, diff=True), ""),
+        "inverse": lambda: _with_acc(train_inverse(random_play, n_act, args.inverse_steps)),
+        "motion": lambda: _with_acc(_motion(random_play, n_act, args.motion_steps)),
+    }
+    unknown = set(args.only or ()) - set(builders)
+    if unknown:
+        raise SystemExit(f"unknown --only {', '.join(sorted(unknown))}; valid: {', '.join(builders)}")
+    candidates = {}
+    for name in args.only or builders:
+        torch.manual_seed(0)
+        net, note = builders[name]()
+        candidates[name + note] = net
     print("| embedding | rho, all episodes | rho, epsilon < 1 | seconds |\n|---|---:|---:|---:|")
     for name, net in candidates.items():
         t0 = time.perf_counter()

@@ -228,7 +228,8 @@ BACKBONE_HELP = ("RL backbone (default: by observations). States: sac (default) 
 REWARD_FLAGS = {
     "preprocessor": ("preprocessor", str, "f_phi: identity, expert_standardize, agent_standardize, discriminator, "
                      "target_encoder, encoder, random_encoder (Fig. 8, 9), tcn_encoder (pixels: an encoder pretrained on "
-                     "the demos' frames by time-contrastive learning)"),
+                     "the demos' frames by time-contrastive learning), motion_encoder (pixels: an inverse-dynamics embedding "
+                     "of what the last action moved, trained on the agent's own seed-phase play; Atari)"),
     "cost": ("cost", str, "cosine, euclidean, sqeuclidean (Fig. 7)"),
     "solver": ("solver", str, "sinkhorn, sinkhorn_log (TemporalOT's: plain log-domain, a fixed count of "
                "iterations, ending on a row update), emd, greedy, gw, gdtw, soft_dtw, dtw, identity (Fig. 10), "

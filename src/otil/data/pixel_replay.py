@@ -116,6 +116,39 @@ class PixelReplayBuffer:
         return Batch(obs=t(obs), action=t(self.action[idx]), reward=t(ret), discount=t(disc), next_obs=t(next_obs),
                      shifted=bool(s))
 
+    def _episode_starts(self) -> np.ndarray:
+        """Positions of the stored transitions that begin a complete episode (its first one not overwritten)."""
+        starts = np.flatnonzero(self.offset[: self.size] == 0)
+        # an episode is complete if its last transition still follows its first (not overwritten by a wrap)
+        last = (starts + self.steps_left[starts] - 1) % self.capacity
+        ok = (self.offset[last] == self.steps_left[starts] - 1) & (self.ep_start[last] == self.ep_start[starts])
+        return starts[ok]
+
+    def recent_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every stored transition's next observation as a stack of its two newest frames (N, 2c, H, W), unshifted,
+        and the action that led to it (N, ...): (o_{t+1}, a_t) pairs, for a model of what an action moves."""
+        n, s = self.size, self.shift
+        start, off = self.ep_start[:n], self.offset[:n]
+        frames = [self._crops[(start + off + j) % self.frame_cap, s, s] for j in (0, 1)]
+        return np.concatenate(frames, axis=1), self.action[:n].copy()
+
+    def relabel(self, reward_fn: Any) -> int:
+        """Score each complete stored episode again: ``reward[episode] = reward_fn(next_obs stacks (T, kc, H, W))``.
+        Returns the number of episodes relabelled."""
+        s = self.shift
+        starts = self._episode_starts()
+        for i in starts:
+            T = int(self.steps_left[i])
+            idx = (i + np.arange(T)) % self.capacity
+            off = np.arange(1, T + 1)
+            next_obs = self._stack(np.full(T, self.ep_start[i]), off, np.full(T, s), np.full(T, s))
+            r = np.asarray(reward_fn(next_obs), np.float32)
+            if r.shape != (T,) or not np.isfinite(r).all():
+                raise ValueError(f"relabel: the reward function returned {r.shape} rewards for an episode of {T} "
+                                 "steps, or a non-finite one")
+            self.reward[idx] = r
+        return len(starts)
+
     def state_dict(self) -> dict[str, Any]:
         """The used part of the buffer only: a checkpoint early in a run is small.
 

@@ -28,8 +28,8 @@ for their preprocessor:
 - ``agent_standardize`` at P = 1 (the default): the statistics of the scored
   episode itself, so also exactly the logged returns. At P > 1 the statistics
   are refreshed every P episodes from the window's start.
-- ``discriminator`` (SIL), and DAC's discriminator (variant ``dac``): only
-  the run's own, loaded from its checkpoint and held fixed. This is the final
+- ``discriminator`` (SIL), ``motion_encoder`` (trained on the run's seed phase),
+  and DAC's discriminator (variant ``dac``): only the run's own, loaded from its checkpoint and held fixed. This is the final
   reward applied to past episodes, so it is not what each episode was trained
   on.
 
@@ -239,13 +239,16 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
             pre = resolve_config(v.preset, pixels=obs == "pixels", setting=setting, overrides=v.overrides)["preprocessor"]
         except RewarderInputError as exc:
             raise RescoreError(f"variant {v.label!r}: {exc}") from exc
-        if (pre in _AGENT_PRE or pre == "tcn_encoder") != (obs == "pixels"):
+        if (pre in _AGENT_PRE or pre in ("tcn_encoder", "motion_encoder")) != (obs == "pixels"):
             raise RescoreError(f"variant {v.label!r}: preprocessor {pre!r} does not fit a {obs} run; pixel runs take "
-                               f"{', '.join(_AGENT_PRE)} and tcn_encoder, state runs identity, expert_standardize, "
+                               f"{', '.join(_AGENT_PRE)}, tcn_encoder and (the run's own) motion_encoder, state runs identity, expert_standardize, "
                                "agent_standardize and (the run's own) discriminator")
         if pre == "discriminator" and (own is None or (v.preset, v.overrides) != (own.preset, own.overrides)):
             raise RescoreError(f"variant {v.label!r} needs a trained discriminator; only the run's own sil rewarder "
                                "(saved in its checkpoint) can be rescored")
+        if pre == "motion_encoder" and (own is None or (v.preset, v.overrides) != (own.preset, own.overrides)):
+            raise RescoreError(f"variant {v.label!r}: motion_encoder learns from a run's own seed phase; only the "
+                               "run's own (trained, in its checkpoint) can be rescored")
 
     with open(os.path.join(run_dir, "train.csv")) as f:
         rows = list(csv.DictReader(f))
@@ -312,7 +315,7 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
         # as otil train builds it
         rewarder = make_method_rewarder(v.preset, demo_set, agent=agent, setting=setting, device=device,
                                         seed=seed, overrides=v.overrides, env_id=cfg["args"]["env_id"])
-        if v.preset == "dac" or rewarder.config.preprocessor == "discriminator":  # the trained network, held fixed
+        if v.preset == "dac" or rewarder.config.preprocessor in ("discriminator", "motion_encoder"):  # trained, fixed
             rewarder.load_state_dict(state["rewarder"]["rewarder"])
         t0 = time.perf_counter()
         returns = []

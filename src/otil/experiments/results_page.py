@@ -154,10 +154,11 @@ def cells() -> dict[str, list[Cell]]:
                            "rl in float32 (--agent precision=float32)": [issue42 + "cartpole_drq_preset_pen1e-3_fp32_s0"],
                            "otil --preprocessor tcn_encoder": [issue42 + "cartpole_otil_tcn_pen1e-3_s0"],
                            "otil, ATC's temporal contrast (--embedding contrast)": [issue42 + "cartpole_otil_atc_s0"]}),
-            from_run_logs("reacher_easy", "reacher_easy, 64 px, 90k frames (the imitation run's last evaluation; the "
-                          "true reward's mean at 100k: 251), repeat 4, --config pixels-cpu", 4,
+            from_run_logs("reacher_easy", "reacher_easy, 64 px, 100k frames, repeat 4, --config pixels-cpu (5 evaluation "
+                          "episodes, each near 0 or 900: the imitation run's evaluations were 0-10 until 90k frames, its "
+                          "training episodes of the last 20k frames average 53)", 4,
                           {"rl": [reacher + f"reacher_drq_s{s}" for s in range(3)],
-                           "otil --preprocessor tcn_encoder": [reacher + "reacher_otil_tcn_s0"]}, at_frame=90_000),
+                           "otil --preprocessor tcn_encoder": [reacher + "reacher_otil_tcn_s0"]}),
         ],
         "atari": [
             from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k)", 4,

@@ -35,7 +35,7 @@ class RewarderConfig:
     """the preset the config started from (otil, pwil, sil, gwil, gdtw)"""
     preprocessor: str
     """f_phi: identity, expert_standardize, agent_standardize, discriminator, target_encoder, encoder, random_encoder,
-    tcn_encoder"""
+    tcn_encoder, motion_encoder"""
     cost: str
     """ground cost: cosine (Eq. 8), euclidean, sqeuclidean"""
     solver: str

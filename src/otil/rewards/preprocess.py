@@ -11,12 +11,15 @@ Life cycle, driven by [`otil.rewards.Rewarder`][otil.rewards.Rewarder]:
    ``transform`` of the agent trajectory and, when ``version`` changed, of
    the demos (expert embeddings are cached between versions);
 3. ``sync(encoder)`` from the training loop, every P episodes, for the
-   encoder-based preprocessors; ``adversarial_update`` for the discriminator.
+   encoder-based preprocessors; ``adversarial_update`` for the discriminator;
+   ``fit_play(next_obs, actions, ...)`` once, after the agent's seed phase, for motion_encoder.
 
 Names (``PREPROCESSORS``): identity, expert_standardize (Eq. 2, PWIL),
 agent_standardize (Eq. 9, OTIL from states), target_encoder (Eq. 10, OTIL from
 pixels), encoder, random_encoder, tcn_encoder (an encoder pretrained on the
-demos' frames, `otil.rewards.pretrain`), discriminator (SIL).
+demos' frames, `otil.rewards.pretrain`), motion_encoder (an inverse-dynamics
+embedding of what the last action moved, trained on the agent's own random play,
+`otil.rewards.motion`), discriminator (SIL).
 """
 
 from __future__ import annotations
@@ -280,6 +283,64 @@ class TCNPreprocessor(EncoderPreprocessor):
         self.pretrain_info = dict(state.get("pretrain") or {})
 
 
+class MotionPreprocessor(EncoderPreprocessor):
+    """``motion_encoder``: an inverse-dynamics embedding of what the last action moved (`otil.rewards.motion`),
+    trained on the agent's own seed-phase play by `fit_play` (the training loop calls it once, before the
+    agent's first update, and relabels the episodes already stored), then frozen."""
+
+    def __init__(self, *, seed: int = 0, device: str | torch.device = "cpu", steps: int = 4000) -> None:
+        super().__init__(mode="random_encoder", seed=seed, device=device)
+        self.name, self.steps = "motion_encoder", steps
+        self.fit_info: dict[str, Any] = {}
+
+    @property
+    def fitted(self) -> bool:
+        return self.net is not None
+
+    def fit_demos(self, demos: list[np.ndarray]) -> None:
+        if any(np.asarray(d).ndim != 4 for d in demos):
+            raise RewarderInputError("motion_encoder embeds pixel observations: every demo must be frames shaped "
+                                     "(T, C, H, W)")
+
+    def fit_play(self, next_obs: np.ndarray, actions: np.ndarray, *, frame_channels: int, discrete: bool,
+                 num_actions: int | None = None) -> dict[str, Any]:
+        """Train the embedding on the agent's transitions: o_t (``next_obs``) and the action a_{t-1} before it."""
+        from otil.rewards.motion import train_motion
+
+        net, info = train_motion(next_obs, actions, frame_channels=frame_channels, discrete=discrete,
+                                 num_actions=num_actions, steps=self.steps, seed=self.seed)
+        self.net, self.fit_info = net.to(self.device), {**info, "frame_channels": frame_channels}
+        self.version += 1
+        return dict(self.fit_info)
+
+    def transform(self, x: np.ndarray | Tensor) -> Tensor:
+        if self.net is None:
+            raise RewarderInputError("motion_encoder has not been trained yet: it learns from the agent's own play, "
+                                     "so call rewarder.fit_play(next_obs, actions, frame_channels=..., discrete=...) "
+                                     "first (otil train does, at the end of the seed phase)")
+        return super().transform(x)
+
+    def sync(self, encoder: nn.Module) -> None:
+        return  # its own encoder, fixed: the agent's is not used
+
+    def state_dict(self) -> dict[str, Any]:
+        net = None if self.net is None else self.net.state_dict()
+        shape = None if self.net is None else list(self.net.frame_shape)  # type: ignore[union-attr]
+        return {"version": self.version, "net": net, "frame_shape": shape, "fit": dict(self.fit_info)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        from otil.rewards.motion import MotionEncoder
+
+        if state.get("net") is not None:
+            net = MotionEncoder(frame_shape=tuple(state["frame_shape"]))  # type: ignore[arg-type]
+            net.load_state_dict(state["net"])
+            self.net = net.eval().requires_grad_(False).to(self.device)
+        else:
+            self.net = None
+        self.version = int(state["version"])
+        self.fit_info = dict(state.get("fit") or {})
+
+
 class Discriminator(Preprocessor):
     """SIL's adversarially trained features (Papagiannis & Li 2020).
 
@@ -368,6 +429,7 @@ PREPROCESSORS = (
     "encoder",
     "random_encoder",
     "tcn_encoder",
+    "motion_encoder",
 )
 
 
@@ -391,6 +453,8 @@ def make_preprocessor(
         return EncoderPreprocessor(mode=name, encoder=encoder, seed=seed, device=device)
     if name == "tcn_encoder":
         return TCNPreprocessor(seed=seed, device=device, arch=tcn_arch)
+    if name == "motion_encoder":
+        return MotionPreprocessor(seed=seed, device=device)
     if name == "discriminator":
         return Discriminator(net=encoder, seed=seed, device=device)
     raise RewarderInputError(f"unknown preprocessor {name!r}; valid: {', '.join(PREPROCESSORS)}")

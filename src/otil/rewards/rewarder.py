@@ -476,6 +476,20 @@ class Rewarder:
         """Copy the agent's encoder into an encoder-based preprocessor (Eq. 10)."""
         self.preprocessor.sync(encoder)
 
+    def fit_play(self, next_obs: np.ndarray, actions: np.ndarray, *, frame_channels: int, discrete: bool,
+                 num_actions: int | None = None) -> dict[str, Any]:
+        """Train a preprocessor that learns from the agent's own play (``motion_encoder``) on its transitions:
+        ``next_obs[i]`` = o_t and ``actions[i]`` = a_{t-1} (pairs from any episodes, in any order); returns
+        what the fit measured (held-out accuracy or R^2)."""
+        fit = getattr(self.preprocessor, "fit_play", None)
+        if fit is None:
+            raise RewarderInputError(f"preprocessor {self.config.preprocessor!r} does not learn from the agent's play")
+        obs = np.asarray(next_obs)
+        check_traj(obs, "fit_play's observations")  # stacks of 2 or more frames: only the newest two are used
+        info = fit(obs, np.asarray(actions), frame_channels=frame_channels, discrete=discrete, num_actions=num_actions)
+        self._cache_version = -1
+        return info
+
     def update(self, agent_obs: Any) -> dict[str, float]:
         """Train the rewarder's own networks on an agent trajectory (SIL's discriminator)."""
         return self.preprocessor.adversarial_update(self._check_agent(agent_obs), self.demos)

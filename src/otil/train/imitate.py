@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from otil import __version__
 from otil.agents.compiled import check_mode
@@ -78,6 +79,10 @@ class LoopRewarder:
       (checked at episode ends, after the episode's rewards).
     - ``discriminator`` (SIL): one adversarial step on the episode.
     - DAC: ``update_step`` trains the discriminator on replay after each agent update.
+    - ``motion_encoder``: until the agent's seed phase ends, episodes get zero rewards; one step before the
+      agent's first update, ``update_step`` trains the embedding on the replay's transitions (the seed
+      phase's random play: each o_t with the action a_{t-1} before it) and scores the stored episodes again
+      (`PixelReplayBuffer.relabel`), so the agent never learns from an unfitted reward.
     """
 
     def __init__(self, *, rewarder: Any, agent: Any) -> None:
@@ -93,8 +98,37 @@ class LoopRewarder:
         self.embedder = embedder(agent, getattr(config, "embedding", "conv")) if self.syncs else None
         if hasattr(rewarder, "update_step"):
             self.update_step = rewarder.update_step
+        self.learns_play = pre == "motion_encoder"
+        if self.learns_play:
+            self.update_step = self._fit_play_step
+        self.fit_info: dict[str, Any] = {}
+
+    def _fitted(self) -> bool:
+        return bool(getattr(self.rewarder.preprocessor, "fitted", True))
+
+    def _fit_play_step(self, replay: Any, step: int) -> dict[str, float]:
+        """``motion_encoder``: fit on the seed phase's play and relabel the replay, once, just before the
+        agent's first update (its ``seed_steps``; at once on an agent without a seed phase)."""
+        if self._fitted() or step + 1 < int(getattr(self.agent, "seed_steps", 0)) or len(replay) < 20:
+            return {}
+        next_obs, actions = replay.recent_pairs()
+        discrete = hasattr(self.agent, "num_actions")
+        info = self.rewarder.fit_play(next_obs, actions, frame_channels=replay.channels, discrete=discrete,
+                                      num_actions=getattr(self.agent, "num_actions", None))
+        relabelled = replay.relabel(self.rewarder)
+        self.fit_info = {**info, "fit_step": step, "relabelled_episodes": relabelled}
+        score = (f"held-out accuracy {info['heldout_accuracy']:.2f} (chance {info['chance']:.2f})" if discrete
+                 else f"held-out R^2 {info['heldout_r2']:.2f}")
+        tqdm.write(f"motion_encoder: trained on {info['pairs']} transitions of the seed phase, {score}; "
+                   f"{relabelled} stored episodes scored again")
+        return {f"motion_{k}": float(v) for k, v in info.items() if isinstance(v, (int, float))}
 
     def __call__(self, next_obs: np.ndarray) -> np.ndarray:
+        if self.learns_play and not self._fitted():  # scored again when the embedding is trained
+            self.episodes += 1
+            self.steps += len(next_obs)
+            self.metrics = {}
+            return np.zeros(len(next_obs), np.float32)
         rewards = self.rewarder(next_obs)
         self.episodes += 1
         self.steps += len(next_obs)
