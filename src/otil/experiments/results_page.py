@@ -152,7 +152,7 @@ def cells() -> dict[str, list[Cell]]:
             from_run_logs("cartpole_swingup", "cartpole_swingup, 64 px, 100k frames, repeat 8, --config pixels-cpu", 8,
                           {"rl": [issue42 + f"cartpole_drq_preset_pen1e-3_s{s}" for s in range(3)],
                            "rl in float32 (--agent precision=float32)": [issue42 + "cartpole_drq_preset_pen1e-3_fp32_s0"],
-                           "otil --preprocessor tcn_encoder": [issue42 + "cartpole_otil_tcn_pen1e-3_s0"],
+                           "otil --preprocessor tcn_encoder": [issue42 + f"cartpole_otil_tcn_pen1e-3_s{s}" for s in range(3)],
                            "otil, ATC's temporal contrast (--embedding contrast)": [issue42 + "cartpole_otil_atc_s0"]}),
             from_run_logs("reacher_easy", "reacher_easy, 64 px, 100k frames, repeat 4, --config pixels-cpu (5 evaluation "
                           "episodes, each near 0 or 900: the imitation run's evaluations were 0-10 until 90k frames, its "
