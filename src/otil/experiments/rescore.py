@@ -29,9 +29,9 @@ for their preprocessor:
   episode itself, so also exactly the logged returns. At P > 1 the statistics
   are refreshed every P episodes from the window's start.
 - ``discriminator`` (SIL), ``motion_encoder`` (trained on the run's seed phase),
-  and DAC's discriminator (variant ``dac``): only the run's own, loaded from its checkpoint and held fixed. This is the final
-  reward applied to past episodes, so it is not what each episode was trained
-  on.
+  and DAC's discriminator (variant ``dac``): only the run's own, loaded from its
+  checkpoint and held fixed. This is the final reward applied to past episodes,
+  so it is not what each episode was trained on.
 
 Pixel runs (DMC): the pixel replay keeps each frame once, so each stored
 episode's observation stacks are rebuilt from its frames (`pixel_replay_episodes`).
@@ -241,8 +241,8 @@ def rescore(run_dir: str, *, variants: list[Variant] | None = None, frames: str 
             raise RescoreError(f"variant {v.label!r}: {exc}") from exc
         if (pre in _AGENT_PRE or pre in ("tcn_encoder", "motion_encoder")) != (obs == "pixels"):
             raise RescoreError(f"variant {v.label!r}: preprocessor {pre!r} does not fit a {obs} run; pixel runs take "
-                               f"{', '.join(_AGENT_PRE)}, tcn_encoder and (the run's own) motion_encoder, state runs identity, expert_standardize, "
-                               "agent_standardize and (the run's own) discriminator")
+                               f"{', '.join(_AGENT_PRE)}, tcn_encoder and (the run's own) motion_encoder, state runs "
+                               "identity, expert_standardize, agent_standardize and (the run's own) discriminator")
         if pre == "discriminator" and (own is None or (v.preset, v.overrides) != (own.preset, own.overrides)):
             raise RescoreError(f"variant {v.label!r} needs a trained discriminator; only the run's own sil rewarder "
                                "(saved in its checkpoint) can be rescored")
