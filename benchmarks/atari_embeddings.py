@@ -31,6 +31,7 @@ demonstrator's side:
 from __future__ import annotations
 
 import argparse
+import functools
 import platform
 import time
 from typing import Any
@@ -144,10 +145,15 @@ def main() -> None:
     random_play = [play(env, policy, 1.0, rng, 5000 + k)[:2] for k in range(args.random_episodes)]
 
     n_act = int(env.action_space.n)
+
+    @functools.cache
+    def tcn() -> nn.Module:  # trained once for both of its candidates
+        return train_tcn([np.asarray(d) for d in demos.observations], steps=400, seed=0, arch="nature")[0]
+
     builders = {
         "random": lambda: (NatureEncoder(demos.observations[0].shape[1]), ""),
-        "tcn": lambda: (train_tcn([np.asarray(d) for d in demos.observations], steps=400, seed=0, arch="nature")[0], ""),
-        "tcn_conv": lambda: (builders["tcn"]()[0].conv, ""),
+        "tcn": lambda: (tcn(), ""),
+        "tcn_conv": lambda: (tcn().conv, ""),
         "pool4": lambda: (Pool(4), ""), "pool2": lambda: (Pool(2), ""), "pool4_diff": lambda: (Pool(4, diff=True), ""),
         "inverse": lambda: _with_acc(train_inverse(random_play, n_act, args.inverse_steps)),
         "motion": lambda: _with_acc(_motion(random_play, n_act, args.motion_steps)),

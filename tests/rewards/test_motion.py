@@ -4,6 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import torch
 from scipy.stats import spearmanr
 
 from otil.data import PixelReplayBuffer
@@ -47,7 +48,7 @@ def test_it_predicts_the_last_action_from_one_observation_despite_a_bigger_movin
     net, info = train_motion(*_pairs(eps, acts), frame_channels=1, discrete=True, num_actions=3, steps=600, seed=0)
     assert info["heldout_accuracy"] > 0.85 > info["chance"] + 0.3  # the dot's step, not the block's drift
     assert info["loss_last"] < 0.5 * info["loss_first"]
-    assert net(__import__("torch").as_tensor(eps[0][1:])).shape == (120, 50)
+    assert net(torch.as_tensor(eps[0][1:])).shape == (120, 50)
 
 
 def test_continuous_actions_are_regressed():

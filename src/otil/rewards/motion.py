@@ -43,7 +43,7 @@ class MotionEncoder(nn.Module):
 
     def __init__(self, *, frame_shape: tuple[int, int, int], hidden: int = 256, feature_dim: int = 50) -> None:
         super().__init__()
-        self.frame_shape = tuple(frame_shape)
+        self.frame_shape, self.feature_dim = tuple(frame_shape), feature_dim
         c, h, w = self.frame_shape
         self.net = nn.Sequential(nn.Linear(c * h * w, hidden), nn.ReLU(), nn.Linear(hidden, feature_dim),
                                  nn.LayerNorm(feature_dim), nn.Tanh())
@@ -77,7 +77,7 @@ def train_motion(next_obs: np.ndarray, actions: np.ndarray, *, frame_channels: i
         torch.manual_seed(seed)
         enc = MotionEncoder(frame_shape=(frame_channels, *obs.shape[2:]))
         out = int(num_actions) if discrete else int(np.prod(np.shape(actions)[1:]) or 1)
-        head = nn.Sequential(nn.ReLU(), nn.Linear(enc.net[2].out_features, out))
+        head = nn.Sequential(nn.ReLU(), nn.Linear(enc.feature_dim, out))
     # only the two newest frames are kept: a seed phase of 20k Atari transitions is 280 MB, not 560
     x = torch.as_tensor(np.ascontiguousarray(obs[:, -2 * frame_channels:]))
     y = torch.as_tensor(np.asarray(actions), dtype=torch.long if discrete else torch.float32)
