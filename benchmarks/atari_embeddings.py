@@ -9,7 +9,10 @@ the shipped DQN expert played epsilon-greedily at epsilon 1 (four episodes: rand
 (one each), so that the true returns spread from 0 to the expert's. Each candidate embedding is put in the
 OTIL preset (Eq. 10's rewarder, cosine cost, Sinkhorn, top-1) as a frozen encoder, every episode is scored
 against the demos, and Spearman's rho of the imitation returns with the true returns is printed, over all
-episodes and over those at epsilon < 1 only (random play excluded). Candidates, each observation-only on the
+episodes and over those at epsilon < 1 only (random play excluded). Beside it, the per-step credit at
+epsilon 1, 0.7, 0.4 and 0.1: within one episode, the mean reward of the steps that took the expert's own
+action minus that of the others (what DQN learns from; an embedding can rank whole episodes right and still
+pay the expert's action less, as the first motion encoder did). Candidates, each observation-only on the
 demonstrator's side:
 
 - ``random``: a randomly initialised Nature CNN (the paper's embedding before its first sync);
@@ -24,8 +27,8 @@ demonstrator's side:
   (chance 1/3 on Freeway's three actions).
 - ``motion``: the ``motion_encoder`` preprocessor's network (`otil.rewards.motion`): an inverse-dynamics model
   on one observation, the action a_{t-1} from the difference of o_t's newest frame to the frame before it
-  (both in o_t's stack: what the last action moved), through an MLP whose 50-d layer is the embedding,
-  trained on the same random play (``--motion-steps``).
+  (both in o_t's stack: what the last action moved), through two convolutions max-pooled over the image
+  and a linear layer whose 50 outputs are the embedding, trained on the same random play (``--motion-steps``).
 """
 
 from __future__ import annotations
@@ -43,20 +46,23 @@ from scipy.stats import spearmanr
 from torch import nn
 
 EPSILONS = (1.0, 1.0, 1.0, 1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
+#: the episodes whose per-step credit is printed (the first episode at each)
+CREDIT_EPSILONS = (1.0, 0.7, 0.4, 0.1)
 
 
 def play(env: Any, policy: Any, epsilon: float, rng: np.random.Generator, seed: int) -> tuple[np.ndarray, ...]:
-    """One episode: (stacked observations T+1, actions T, true return)."""
+    """One episode: (stacked observations T+1, actions T, true return, the policy's own action at each step T)."""
     obs, _ = env.reset(seed=seed)
-    observations, actions, ret, done = [obs], [], 0.0, False
+    observations, actions, greedy, ret, done = [obs], [], [], 0.0, False
     while not done:
-        a = int(rng.integers(env.action_space.n)) if rng.random() < epsilon else policy(obs)
+        greedy.append(policy(obs))
+        a = int(rng.integers(env.action_space.n)) if rng.random() < epsilon else greedy[-1]
         obs, r, term, trunc, _ = env.step(a)
         observations.append(obs)
         actions.append(a)
         ret += float(r)
         done = term or trunc
-    return np.stack(observations), np.asarray(actions), np.float64(ret)
+    return np.stack(observations), np.asarray(actions), np.float64(ret), np.asarray(greedy)
 
 
 class Pool(nn.Module):
@@ -101,6 +107,15 @@ def train_inverse(episodes: list[tuple[np.ndarray, np.ndarray]], num_actions: in
     return enc.eval().requires_grad_(False), acc
 
 
+def credit(step_rewards: np.ndarray, actions: np.ndarray, greedy: np.ndarray) -> float:
+    """The per-step credit DQN learns from: the mean reward of the steps that took the expert's own action
+    minus that of the steps that took another (positive: the reward points at the expert's play)."""
+    took = actions == greedy
+    if took.all() or not took.any():
+        return float("nan")
+    return float(step_rewards[took].mean() - step_rewards[~took].mean())
+
+
 def _motion(episodes: list[tuple[np.ndarray, np.ndarray]], num_actions: int, steps: int) -> tuple[nn.Module, float]:
     """The ``motion_encoder`` preprocessor's network (`otil.rewards.motion`) on (o_{t+1}, a_t) of ``episodes``."""
     from otil.rewards.motion import train_motion
@@ -128,7 +143,7 @@ def main() -> None:
     ap.add_argument("--env", default="atari:Freeway")
     ap.add_argument("--expert", default="data/experts/Freeway", help="the run whose epsilon-greedy play is scored")
     ap.add_argument("--inverse-steps", type=int, default=1500, help="inverse-dynamics training steps (batch 128)")
-    ap.add_argument("--motion-steps", type=int, default=4000, help="the motion model's training steps (batch 128)")
+    ap.add_argument("--motion-steps", type=int, default=2000, help="the motion model's training steps (batch 128)")
     ap.add_argument("--random-episodes", type=int, default=10, help="random-play episodes it trains on")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--only", nargs="+", help="screen these candidates only (default: all)")
@@ -139,7 +154,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     policy = lambda obs: int(agent.act(obs, 10**9, eval_mode=True))  # noqa: E731
     scored = [play(env, policy, e, rng, 100 + k) for k, e in enumerate(EPSILONS)]
-    true = np.array([ret for _, _, ret in scored])
+    true = np.array([ret for _, _, ret, _ in scored])
     print(f"# {platform.processor() or platform.machine()}, {args.env}: {len(scored)} episodes at epsilon "
           f"{', '.join(f'{e:g}' for e in EPSILONS)}; true returns {', '.join(f'{r:g}' for r in true)}")
     random_play = [play(env, policy, 1.0, rng, 5000 + k)[:2] for k in range(args.random_episodes)]
@@ -166,14 +181,19 @@ def main() -> None:
         torch.manual_seed(0)
         net, note = builders[name]()
         candidates[name + note] = net
-    print("| embedding | rho, all episodes | rho, epsilon < 1 | seconds |\n|---|---:|---:|---:|")
+    credit_at = [k for k, e in enumerate(EPSILONS) if e in CREDIT_EPSILONS and EPSILONS.index(e) == k]
+    print("| embedding | rho, all episodes | rho, epsilon < 1 | "
+          + " | ".join(f"credit, epsilon {EPSILONS[k]:g}" for k in credit_at) + " | seconds |\n|---|---:|---:|"
+          + "---:|" * len(credit_at) + "---:|")
     for name, net in candidates.items():
         t0 = time.perf_counter()
         rewarder = make_rewarder("otil", demos, encoder=net, preprocessor="target_encoder", setting="atari")
-        imit = np.array([rewarder(obs[1:]).sum() for obs, _, _ in scored])
+        steps = [rewarder(obs[1:]) for obs, _, _, _ in scored]
+        imit = np.array([r.sum() for r in steps])
         keep = np.array(EPSILONS) < 1
-        print(f"| {name} | {spearmanr(imit, true).statistic:+.2f} | {spearmanr(imit[keep], true[keep]).statistic:+.2f} "
-              f"| {time.perf_counter() - t0:.0f} |", flush=True)
+        print(f"| {name} | {spearmanr(imit, true).statistic:+.2f} | {spearmanr(imit[keep], true[keep]).statistic:+.2f} | "
+              + " | ".join(f"{credit(steps[k], *scored[k][1::2]):+.4f}" for k in credit_at)
+              + f" | {time.perf_counter() - t0:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

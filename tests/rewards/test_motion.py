@@ -13,16 +13,19 @@ from otil.rewards.motion import train_motion
 
 SIZE, K = 16, 4
 MOVES = {0: 0, 1: -1, 2: 1}  # Freeway's NOOP, UP, DOWN: the dot's row moves by this
+BOTTOM = SIZE - 2
 
 
 def _episode(actions, rng, *, distractor=True):
-    """16 x 16 frames (T + 1) over a fixed noisy background, in stacks of 4: a dot the actions move up and down
-    (wrapping around), and (``distractor``) a bright block that drifts left to right on its own, as Freeway's
+    """16 x 16 frames (T + 1) over a fixed noisy background, in stacks of 4: a dot the actions move up and
+    down, as Freeway's chicken (it starts at the bottom, stops there, and starts again from the bottom once it
+    reaches the top), and (``distractor``) a bright block that drifts left to right on its own, as Freeway's
     cars do, bigger than the dot."""
-    y, frames = SIZE // 2, []
+    y, frames = BOTTOM, []
     background = rng.integers(0, 30, size=(1, SIZE, SIZE), dtype=np.uint8)
     for t, a in enumerate([0, *actions]):
-        y = (y + MOVES[int(a)]) % SIZE
+        y = min(y + MOVES[int(a)], BOTTOM)
+        y = BOTTOM if y < 1 else y
         f = background.copy()
         f[0, y, 3] = 255
         if distractor:
@@ -44,11 +47,29 @@ def _pairs(episodes, actions):
 
 def test_it_predicts_the_last_action_from_one_observation_despite_a_bigger_moving_distractor():
     rng = np.random.default_rng(0)
-    eps, acts = _play(8, 120, [0.0] * 8, rng)
+    eps, acts = _play(16, 120, [0.0] * 16, rng)
     net, info = train_motion(*_pairs(eps, acts), frame_channels=1, discrete=True, num_actions=3, steps=600, seed=0)
-    assert info["heldout_accuracy"] > 0.85 > info["chance"] + 0.3  # the dot's step, not the block's drift
+    # the dot's step, not the block's drift (at the bottom, DOWN looks as NOOP does, as on Freeway)
+    assert info["heldout_accuracy"] > max(0.65, info["chance"] + 0.2)
     assert info["loss_last"] < 0.5 * info["loss_first"]
     assert net(torch.as_tensor(eps[0][1:])).shape == (120, 50)
+
+
+def test_a_motion_embeds_the_same_wherever_on_the_screen_it_happens():
+    """The max over the image: an UP step at row 12 and at row 8 (a shift by the encoder's stride, 4) give the
+    same features; an MLP on the flattened difference, this module's first version, gave different ones."""
+    rng = np.random.default_rng(6)
+    eps, acts = _play(8, 120, [0.0] * 8, rng)
+    net, _ = train_motion(*_pairs(eps, acts), frame_channels=1, discrete=True, num_actions=3, steps=300, seed=0)
+
+    def step(row, move):
+        obs = np.zeros((2, 1, 2, SIZE, SIZE), np.uint8)
+        obs[:, 0, 0, row, 4], obs[:, 0, 1, row + move, 4] = 255, 255
+        return net(torch.as_tensor(obs[:, 0]))[0]
+
+    up_low, up_high, down_low = step(12, -1), step(8, -1), step(12, 1)
+    assert torch.allclose(up_low, up_high, atol=1e-5)
+    assert (up_low - down_low).abs().max() > 0.1
 
 
 def test_continuous_actions_are_regressed():
@@ -80,6 +101,23 @@ def test_the_reward_ranks_episodes_by_how_often_they_do_what_the_demos_do():
     r2 = make_rewarder("otil", demos, preprocessor="motion_encoder", setting="atari")
     r2.load_state_dict(state)
     assert np.array_equal(r2(eps[3][1:]), r(eps[3][1:]))
+    old = {**state, "preprocessor": {k: v for k, v in state["preprocessor"].items() if k != "arch"}}
+    with pytest.raises(RewarderInputError, match="MLP of otil before 2026-12-24"):
+        r2.load_state_dict(old)  # a checkpoint of the first version's network
+
+
+def test_within_an_episode_a_step_that_does_what_the_demos_do_earns_more_in_every_mix_of_actions():
+    """The per-step credit DQN learns from (on Freeway, the MLP of this module's first version paid UP less
+    than NOOP within an episode while ranking whole episodes right; docs/benchmarks/atari.md)."""
+    rng = np.random.default_rng(7)
+    demos = [_episode(np.ones(120, int), rng) for _ in range(3)]
+    r = make_rewarder("otil", demos, preprocessor="motion_encoder", setting="atari")
+    r.preprocessor.steps = 1000
+    r.fit_play(*_pairs(*_play(8, 120, [0.0] * 8, rng)), frame_channels=1, discrete=True, num_actions=3)
+    for p in (0.0, 0.2, 0.4, 0.7, 0.9):
+        (e,), (a,) = _play(1, 300, [p], rng)
+        step = r(e[1:])
+        assert step[a == 1].mean() > max(step[a == 0].mean(), step[a == 2].mean()) + 1e-3, p
 
 
 def test_fit_play_errors_name_the_problem():

@@ -8,22 +8,31 @@ how the agent plays (docs/benchmarks/atari.md: no such embedding ranks Freeway's
 and Darrell 2017, "Curiosity-driven Exploration by Self-supervised Prediction", Section 2.2).
 
 The ``motion_encoder`` preprocessor embeds one observation o_t, as the rewarder needs, by the difference of
-its newest frame to the frame before it (both are in o_t's frame stack):
+its newest frame to the frame before it (both are in o_t's frame stack), through two convolutions whose
+responses are max-pooled over the whole image:
 
-    d_t = f_t - f_{t-1},    h(o_t) = tanh(LayerNorm(W_2 relu(W_1 vec(d_t) + b_1) + b_2))  (50 numbers),
+    d_t = f_t - f_{t-1},    h(o_t) = tanh(LayerNorm(W max_{i,j} conv_2(relu(conv_1(d_t)))_{:,i,j} + b))  (50 numbers)
 
-trained with a head g to predict the action a_{t-1} that led from f_{t-1} to f_t, on the transitions of the
-agent's seed phase (uniformly random actions; the agent's own, never the demonstrator's):
+(conv_1: 16 channels, 4 x 4, stride 2; conv_2: 32 channels, 3 x 3, stride 2; relu after each), trained with a
+head g to predict the action a_{t-1} that led from f_{t-1} to f_t, on the transitions of the agent's seed
+phase (uniformly random actions; the agent's own, never the demonstrator's):
 
     discrete actions:    min  E[ -log softmax(g(h(o_t)))_{a_{t-1}} ],
     continuous actions:  min  E[ |g(h(o_t)) - a_{t-1}|^2 ].
 
-The demos are then embedded by the same h (observations only on their side). The frame difference, rather
-than the frame, is what makes this work on this budget: on Freeway an MLP on the newest frame and the
-difference reached 38% held-out accuracy (chance 33%) in 800 steps, on the difference alone 81% in 4000, and
-a conv encoder on (o_t, o_{t+1}) as Pathak et al. stayed at chance in 1500 (docs/benchmarks/atari.md). Ranked by the
-proxy of issue 42 (14 episodes of the expert at epsilon 1 to 0), this embedding orders Freeway's episodes at
-rho +0.96, where the best before was +0.21.
+The demos are then embedded by the same h (observations only on their side).
+
+- The frame difference, rather than the frame, is what makes the action learnable on this budget: the
+  background and whatever stands still cancel. On Freeway an MLP on the newest frame and the difference
+  reached 38% held-out accuracy (chance 33%) in 800 steps, on the difference alone 81% in 4000, and a conv
+  encoder on (o_t, o_{t+1}) as Pathak et al. stayed at chance in 1500 (docs/benchmarks/atari.md).
+- The max over the image is what makes the reward's per-step credit right. An MLP on the flattened difference
+  (this module's first version) encodes where the motion is as well as what it is; on Freeway it ordered
+  whole episodes (rho +0.96) but paid an UP step less than a NOOP step within an episode (the uniform
+  marginals couple a low chicken's steps to the demos' steps at every height), and DQN learnt nothing from
+  it in 500k frames. With the max, a step's features are the same wherever on the screen the chicken is,
+  and an UP step earns more than a NOOP or DOWN step in every mix of actions measured (all UP to uniformly
+  random), at rho +0.97 over the episodes; held-out accuracy 0.88.
 """
 
 from __future__ import annotations
@@ -39,23 +48,26 @@ from otil.rewards.errors import RewarderInputError
 
 
 class MotionEncoder(nn.Module):
-    """uint8 frame stacks (B, k c, H, W) -> (B, feature_dim): the newest frame minus the one before, via an MLP."""
+    """uint8 frame stacks (B, k c, H, W) -> (B, feature_dim): two convolutions on the newest frame minus the one
+    before it, max-pooled over the image (so the features say what moved, not where), then a linear layer."""
 
-    def __init__(self, *, frame_shape: tuple[int, int, int], hidden: int = 256, feature_dim: int = 50) -> None:
+    def __init__(self, *, frame_shape: tuple[int, int, int], channels: tuple[int, int] = (16, 32),
+                 feature_dim: int = 50) -> None:
         super().__init__()
         self.frame_shape, self.feature_dim = tuple(frame_shape), feature_dim
-        c, h, w = self.frame_shape
-        self.net = nn.Sequential(nn.Linear(c * h * w, hidden), nn.ReLU(), nn.Linear(hidden, feature_dim),
-                                 nn.LayerNorm(feature_dim), nn.Tanh())
+        c, (c1, c2) = self.frame_shape[0], channels
+        self.conv = nn.Sequential(nn.Conv2d(c, c1, 4, stride=2, padding=1), nn.ReLU(),
+                                  nn.Conv2d(c1, c2, 3, stride=2, padding=1), nn.ReLU())
+        self.out = nn.Sequential(nn.Linear(c2, feature_dim), nn.LayerNorm(feature_dim), nn.Tanh())
 
     def forward(self, obs: Tensor) -> Tensor:
         c = self.frame_shape[0]
         x = obs.float() / 255.0
-        return self.net((x[:, -c:] - x[:, -2 * c:-c]).flatten(1))
+        return self.out(self.conv(x[:, -c:] - x[:, -2 * c:-c]).amax(dim=(2, 3)))
 
 
 def train_motion(next_obs: np.ndarray, actions: np.ndarray, *, frame_channels: int, discrete: bool,
-                 num_actions: int | None = None, steps: int = 4000, batch_size: int = 128, lr: float = 1e-3,
+                 num_actions: int | None = None, steps: int = 2000, batch_size: int = 64, lr: float = 1e-3,
                  holdout: float = 0.1, seed: int = 0) -> tuple[MotionEncoder, dict[str, Any]]:
     """Train a `MotionEncoder` to predict ``actions[i]`` (a_{t-1}) from ``next_obs[i]`` (o_t); see the module doc.
 

@@ -283,12 +283,16 @@ class TCNPreprocessor(EncoderPreprocessor):
         self.pretrain_info = dict(state.get("pretrain") or {})
 
 
+#: the motion_encoder's network in a state dict: convolutions max-pooled over the image (`otil.rewards.motion`)
+MOTION_ARCH = "conv_maxpool"
+
+
 class MotionPreprocessor(EncoderPreprocessor):
     """``motion_encoder``: an inverse-dynamics embedding of what the last action moved (`otil.rewards.motion`),
     trained on the agent's own seed-phase play by `fit_play` (the training loop calls it once, before the
     agent's first update, and relabels the episodes already stored), then frozen."""
 
-    def __init__(self, *, seed: int = 0, device: str | torch.device = "cpu", steps: int = 4000) -> None:
+    def __init__(self, *, seed: int = 0, device: str | torch.device = "cpu", steps: int = 2000) -> None:
         super().__init__(mode="random_encoder", seed=seed, device=device)
         self.name, self.steps = "motion_encoder", steps
         self.fit_info: dict[str, Any] = {}
@@ -326,11 +330,16 @@ class MotionPreprocessor(EncoderPreprocessor):
     def state_dict(self) -> dict[str, Any]:
         net = None if self.net is None else self.net.state_dict()
         shape = None if self.net is None else list(self.net.frame_shape)  # type: ignore[union-attr]
-        return {"version": self.version, "net": net, "frame_shape": shape, "fit": dict(self.fit_info)}
+        return {"version": self.version, "net": net, "frame_shape": shape, "fit": dict(self.fit_info),
+                "arch": MOTION_ARCH}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         from otil.rewards.motion import MotionEncoder
 
+        if state.get("net") is not None and state.get("arch") != MOTION_ARCH:
+            raise RewarderInputError("this checkpoint's motion_encoder is the MLP of otil before 2026-12-24, which "
+                                     "this version no longer builds (it rewarded Atari's actions the wrong way, "
+                                     "docs/benchmarks/atari.md); train that run again")
         if state.get("net") is not None:
             net = MotionEncoder(frame_shape=tuple(state["frame_shape"]))  # type: ignore[arg-type]
             net.load_state_dict(state["net"])
