@@ -192,7 +192,7 @@ def main() -> None:
         imit = np.array([r.sum() for r in steps])
         keep = np.array(EPSILONS) < 1
         print(f"| {name} | {spearmanr(imit, true).statistic:+.2f} | {spearmanr(imit[keep], true[keep]).statistic:+.2f} | "
-              + " | ".join(f"{credit(steps[k], *scored[k][1::2]):+.4f}" for k in credit_at)
+              + " | ".join(f"{credit(steps[k], *scored[k][1::2]):+.3g}" for k in credit_at)
               + f" | {time.perf_counter() - t0:.0f} |", flush=True)
 
 
