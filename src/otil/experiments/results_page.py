@@ -35,7 +35,8 @@ README = os.path.join(ROOT, "README.md")
 #: the README's five rows: (setting, index of the cell in its table, method); its column is OTIL's, so each
 #: method is an OTIL run (the pixel row: the best pixel preset)
 README_ROWS = (("states", 0, "otil"), ("states", 4, "otil"), ("states", 5, "otil"),
-               ("pixels", 0, "otil --preprocessor tcn_encoder"), ("atari", 0, "otil"))
+               ("pixels", 0, "otil --preprocessor tcn_encoder"),
+               ("atari", 0, "otil --preprocessor motion_encoder"))
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,9 @@ def cells() -> dict[str, list[Cell]]:
             from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k)", 4,
                           {"rl": ["atari_freeway/dqn_450k"], "otil": ["atari_freeway/otil_500k"],
                            "otil --preprocessor tcn_encoder": ["atari_freeway/otil_tcn_500k"],
-                           "otil --preprocessor motion_encoder": ["atari_freeway/otil_motion_500k"]}),
+                           "otil --preprocessor motion_encoder": ["atari_freeway/otil_motionconv_500k"],
+                           "otil --preprocessor motion_encoder, its first version (an MLP, 01092a1)":
+                               ["atari_freeway/otil_motion_500k"]}),
         ],
     }
 

@@ -62,8 +62,8 @@ class MotionEncoder(nn.Module):
 
     def forward(self, obs: Tensor) -> Tensor:
         c = self.frame_shape[0]
-        x = obs.float() / 255.0
-        return self.out(self.conv(x[:, -c:] - x[:, -2 * c:-c]).amax(dim=(2, 3)))
+        x = obs[:, -2 * c:].float() / 255.0  # the two newest frames only: a 4-frame stack converts half as much
+        return self.out(self.conv(x[:, c:] - x[:, :c]).amax(dim=(2, 3)))
 
 
 def train_motion(next_obs: np.ndarray, actions: np.ndarray, *, frame_channels: int, discrete: bool,
