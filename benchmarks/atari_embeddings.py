@@ -143,7 +143,7 @@ def main() -> None:
     ap.add_argument("--env", default="atari:Freeway")
     ap.add_argument("--expert", default="data/experts/Freeway", help="the run whose epsilon-greedy play is scored")
     ap.add_argument("--inverse-steps", type=int, default=1500, help="inverse-dynamics training steps (batch 128)")
-    ap.add_argument("--motion-steps", type=int, default=2000, help="the motion model's training steps (batch 128)")
+    ap.add_argument("--motion-steps", type=int, default=2000, help="the motion model's training steps (batch 64)")
     ap.add_argument("--random-episodes", type=int, default=10, help="random-play episodes it trains on")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--only", nargs="+", help="screen these candidates only (default: all)")
@@ -181,7 +181,7 @@ def main() -> None:
         torch.manual_seed(0)
         net, note = builders[name]()
         candidates[name + note] = net
-    credit_at = [k for k, e in enumerate(EPSILONS) if e in CREDIT_EPSILONS and EPSILONS.index(e) == k]
+    credit_at = [EPSILONS.index(e) for e in CREDIT_EPSILONS]
     print("| embedding | rho, all episodes | rho, epsilon < 1 | "
           + " | ".join(f"credit, epsilon {EPSILONS[k]:g}" for k in credit_at) + " | seconds |\n|---|---:|---:|"
           + "---:|" * len(credit_at) + "---:|")
