@@ -112,7 +112,7 @@ def headline(repeats: int) -> dict:
     rows = []
     # the default tolerance (1e-3), and the tolerance set to the error ROT's loop reaches
     for label, tol in (("default tol 1e-3", 1e-3), ("tol = ROT's error", err_rot)):
-        rewarder = make_rewarder("otil", demos, eps=0.01, tol=tol)
+        rewarder = make_rewarder("otil", demos, eps=0.01, tol=tol, warm_start=False)
         t, r = timed(lambda: rewarder(agent), repeats)
         rows.append({
             "label": label, "t": t, "err": rewarder.last_info["marginal_error"], "iters": rewarder.last_info["iterations"],
@@ -129,7 +129,7 @@ def headline(repeats: int) -> dict:
     # only the log domain: POT's plain batched Sinkhorn underflows at eps 0.01 (NaN plan after 10k iterations)
     for method in ("log_sinkhorn",) if ot_batch else ():
         t, (r, err, iters) = timed(lambda: pot_batch(agent, demos, method=method, tol=1e-3), repeats)
-        rewarder = make_rewarder("otil", demos, eps=0.01, tol=max(err, 1e-7))
+        rewarder = make_rewarder("otil", demos, eps=0.01, tol=max(err, 1e-7), warm_start=False)
         t_otil, r_otil = timed(lambda: rewarder(agent), repeats)
         pot_rows.append({"method": method, "t": t, "err": err, "iters": iters, "t_otil": t_otil,
                          "err_otil": rewarder.last_info["marginal_error"], "iters_otil": rewarder.last_info["iterations"],
@@ -153,7 +153,7 @@ def shipped_cases(h: dict, repeats: int) -> list[dict]:
     rows = []
     for label, agent, demos in cases:
         t_rot, (r_rot, _) = timed(lambda: rot_loop(agent, demos), repeats)
-        rewarder = make_rewarder("otil", demos, eps=0.01)
+        rewarder = make_rewarder("otil", demos, eps=0.01, warm_start=False)
         t, r = timed(lambda: rewarder(agent), repeats)
         rows.append({"label": label, "t_rot": t_rot, "t": t, "iters": rewarder.last_info["iterations"],
                      "gap": float(np.abs(np.asarray(r) - r_rot).max() / np.abs(r_rot).max())})
@@ -168,7 +168,7 @@ from otil.rewards import make_rewarder
 N, T, solver = {N}, {T}, {solver!r}
 demos = [trajectory(T, 24, i) for i in range(N)]
 agent = trajectory(T, 24, 1000)
-r = make_rewarder("otil", demos, solver=solver, aggregate="mean")
+r = make_rewarder("otil", demos, solver=solver, aggregate="mean", warm_start=False)  # cold: as one episode
 def status(key):
     with open("/proc/self/status") as f:
         return next(int(l.split()[1]) * 1024 for l in f if l.startswith(key))

@@ -57,7 +57,7 @@ def main() -> None:
         for _ in range(args.reps):
             for flag in (False, True):
                 _stabilized._ADAPT = flag
-                rw = make_rewarder("otil", demos)
+                rw = make_rewarder("otil", demos, warm_start=False)
                 t0 = time.perf_counter()
                 r = rw(agent)
                 times[flag].append(time.perf_counter() - t0)

@@ -46,6 +46,14 @@ def main() -> None:
     spec = importlib.util.spec_from_file_location("old_stabilized", args.old)
     old = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(old)
+    old_solve = old._solve
+
+    def solve_as_now(*a, init_beta=None, **k):  # a file from before the warm start (2026-12-24): 5 results, cold
+        assert init_beta is None, "the rewarder here solves cold (warm_start=False)"
+        out = old_solve(*a, **k)
+        return out if len(out) == 6 else (*out, None)
+
+    old._solve = solve_as_now
     cases = {"synthetic": (trajectory(500, 24, 0), [trajectory(500, 24, i + 1) for i in range(10)])}
     for task in ("cartpole_swingup", "walker_walk", "cheetah_run"):
         obs = [np.asarray(o, np.float32) for o in load_demos(os.path.join(DEMO_DIR, f"{task}.npz")).observations]
@@ -53,7 +61,7 @@ def main() -> None:
     print("| problem | ROT loop (ms) | old (ms) | new (ms) | new / old, fastest (median) | ROT / new | iterations old, new |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, (agent, demos) in cases.items():
-        rw = make_rewarder("otil", demos)
+        rw = make_rewarder("otil", demos, warm_start=False)
         t: dict[str, list[float]] = {"rot": [], "old": [], "new": []}
         its = {}
         for _ in range(args.reps):

@@ -165,3 +165,17 @@ def test_a_shipped_preset_is_taken_by_name_and_a_wrong_name_lists_them():
         load_file("pixels-gpu")
     states = load_file("states-cpu")  # the recommended DMC states backbone: one update per agent step
     assert states == {"hidden-dim": 256, "lr": 3e-4, "seed-frames": 4000, "agent": {"update_every": 1}}
+
+
+def test_warm_start_takes_true_or_false_on_the_command_line_and_in_a_file(tmp_path, capsys):
+    from otil.commands import REWARD_FLAGS
+
+    assert REWARD_FLAGS["warm-start"][1]("off") is False and REWARD_FLAGS["warm-start"][1]("True") is True
+    with pytest.raises(SystemExit):
+        main(["train", "--env", ENV, "--demos", SHIPPED_DEMOS, "--warm-start", "sometimes", "--out", str(tmp_path / "a")])
+    assert "argument --warm-start: invalid boolean value: 'sometimes'" in capsys.readouterr().err
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"env": ENV, "demos": SHIPPED_DEMOS, "warm_start": 0}))
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "b")]) == 2
+    assert "warm_start (--warm-start) takes true or false, got 0 (a int)" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "a") and not os.path.exists(tmp_path / "b")

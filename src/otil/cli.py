@@ -169,7 +169,8 @@ def _add_train(sub: Any) -> None:
                     "(256), update_every (2), hidden (256); quadruped from states: lr 5e-5, batch 512 (Table 2)")
     rw = tr.add_argument_group("rewarder overrides (Table 1; default: the method's preset)")
     for flag, (_, typ, help_) in REWARD_FLAGS.items():
-        rw.add_argument(f"--{flag}", type=typ, default=None, help=help_)
+        rw.add_argument(f"--{flag}", type=typ, default=None, help=help_,
+                        metavar="{true,false}" if typ.__name__ == "boolean" else None)
     tr.set_defaults(func=_train, subparser=tr)
 
 

@@ -29,6 +29,8 @@ import json
 import os
 from typing import Any
 
+from otil.suggest import boolean
+
 #: run arguments (a config.json's ``args``) -> the flag that sets each, per command; None: handled apart
 _RUN_ARGS = {
     "train": {"env_id": "env", "demos": "demos", "method": "method", "obs": "obs", "frames": "frames", "seed": "seed",
@@ -150,6 +152,11 @@ def _typed(path: str, dest: str, action: argparse.Action, value: Any) -> Any:
         return value
     if value is None:
         return None
+    if action.type is boolean:  # a flag that takes a value of true or false (--warm-start false)
+        if isinstance(value, (bool, str)):
+            with contextlib.suppress(ValueError):
+                return boolean(value)
+        raise ValueError(f"--config {path}: {dest} ({flag}) takes true or false, got {value!r} (a {kind})")
     if action.type in (int, float):  # a number of the flag's kind, or a string that parses as one
         accepted = (int,) if action.type is int else (int, float)
         if isinstance(value, str):

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from otil import __version__
+from otil.suggest import boolean
 
 
 class UsageError(ValueError):
@@ -269,6 +270,9 @@ REWARD_FLAGS = {
     "max-iter": ("max_iter", int, "solver iteration cap"),
     "tol": ("tol", float, "solver tolerance (sinkhorn: marginal error; sinkhorn_log: the columns' L2 error)"),
     "omega": ("omega", float, "sinkhorn's over-relaxation factor in [1, 2) (default 1.7; 1: plain Sinkhorn)"),
+    "warm-start": ("warm_start", boolean, "true (default) or false: sinkhorn starts each demo's solve from its "
+                   "potentials of the previous episode's (the same plan to within --tol, 3-4x fewer iterations on "
+                   "Atari); false makes an episode's rewards independent of the episodes before it"),
 }
 
 

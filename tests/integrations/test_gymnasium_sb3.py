@@ -14,8 +14,9 @@ def demos():
 
 
 def stateless_rewarder():
-    # fixed expert statistics: the same observations always get the same rewards, so tests can recompute them
-    return make_rewarder("otil", demos(), preprocessor="expert_standardize", top_k=2)
+    # fixed expert statistics and cold solves: the same observations always get the same rewards, so tests can
+    # recompute them
+    return make_rewarder("otil", demos(), preprocessor="expert_standardize", top_k=2, warm_start=False)
 
 
 def pendulum(T=50):

@@ -3,7 +3,7 @@ import ot as pot
 import pytest
 import torch
 
-from otil.ot import OTInputError, sinkhorn
+from otil.ot import OTInputError, sinkhorn, sinkhorn_row_costs
 from tests.conftest import cosine_cost, smooth_traj
 
 
@@ -213,3 +213,62 @@ def test_checks_are_spaced_by_the_observed_rate():
     assert nb((10, 1e-1), (20, 1e-1 * 0.9**10)) == 20  # slower: capped at the 20 done
     assert nb((10, 1e-2), (20, 2e-2)) == 5  # error rose: back to check_every
     assert nb((10, 1e-2), (20, 1.1e-3)) == 1
+
+
+def _trajectory_costs(seed, n=300, m=250):
+    """Cosine costs of an agent-like trajectory against a demo-like one (eps 0.01 takes 100+ iterations)."""
+    X = torch.tensor(smooth_traj(m, 24, 99))[None]
+    Y = torch.tensor(smooth_traj(n, 24, seed))[None]
+    return cosine_cost(Y, X).double()
+
+
+def test_warm_start_from_a_neighbouring_solve_is_the_same_plan_in_fewer_iterations():
+    # the next agent episode against the same demo: the previous solve's column potentials as the start
+    C0 = _trajectory_costs(1)
+    noise = np.random.default_rng(3).normal(size=C0.shape)
+    C1 = C0 + 0.0005 * torch.tensor(noise, dtype=C0.dtype)
+    _, first = sinkhorn(C0, eps=0.01, tol=1e-6, return_info=True)
+    assert first.g is not None and first.g.shape == (1, C0.shape[-1])
+    _, again = sinkhorn(C0, eps=0.01, tol=1e-6, return_info=True, init_g=first.g)
+    assert first.iterations > 20 and again.iterations <= 5  # from its own fixed point: done at the first check
+    ref = pot_plan(C1[0].numpy(), np.ones(300) / 300, np.ones(250) / 250, 0.01)
+    P_cold, cold = sinkhorn(C1, eps=0.01, tol=1e-6, return_info=True)
+    P_warm, warm = sinkhorn(C1, eps=0.01, tol=1e-6, return_info=True, init_g=first.g)
+    assert cold.converged and warm.converged and warm.iterations < cold.iterations
+    for P in (P_cold, P_warm):  # both the fixed point, to the tolerance
+        assert np.abs(P[0].numpy() - ref).sum() < 1e-5
+    rows, info = sinkhorn_row_costs(C1, eps=0.01, tol=1e-6, init_g=first.g)
+    assert info.iterations == warm.iterations
+    torch.testing.assert_close(rows, (P_warm * C1).sum(-1), rtol=1e-6, atol=1e-9)
+
+
+def test_a_far_off_warm_start_still_converges_to_the_plan(rng):
+    # potentials that give some columns no mass at all (e^-500 below the rest): lifted, then iterated
+    C = _trajectory_costs(2)
+    bad = torch.tensor(rng.uniform(-5, 5, size=(1, C.shape[-1])), dtype=C.dtype)
+    P, info = sinkhorn(C, eps=0.01, tol=1e-5, return_info=True, init_g=bad)
+    ref = pot_plan(C[0].double().numpy(), np.ones(300) / 300, np.ones(250) / 250, 0.01)
+    assert info.converged and torch.isfinite(P).all()
+    assert np.abs(P[0].double().numpy() - ref).sum() < 1e-4
+
+
+def test_warm_start_with_padded_columns(rng):
+    C = torch.tensor(rng.uniform(0, 2, size=(2, 12, 15)))
+    b = torch.zeros(2, 15, dtype=C.dtype)
+    b[0, :15], b[1, :9] = 1 / 15, 1 / 9
+    _, first = sinkhorn(C, None, b, eps=0.05, tol=1e-10, max_iter=100_000, return_info=True)
+    assert first.g[1, 9:].abs().max() == 0  # padding has no potential
+    P, info = sinkhorn(C + 0.01, None, b, eps=0.05, tol=1e-10, max_iter=100_000, return_info=True, init_g=first.g)
+    ref = sinkhorn(C + 0.01, None, b, eps=0.05, tol=1e-10, max_iter=100_000)
+    assert info.converged and P[1, :, 9:].abs().max() == 0
+    torch.testing.assert_close(P, ref, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("init_g,kwargs,match", [
+    (torch.zeros(1, 7), {}, "init_g must be a tensor of shape"),
+    (torch.full((1, 5), float("nan")), {}, "non-finite"),
+    (torch.zeros(1, 5), {"method": "log"}, "stabilised iteration only"),
+])
+def test_bad_warm_start(init_g, kwargs, match):
+    with pytest.raises(OTInputError, match=match):
+        sinkhorn(torch.rand(1, 4, 5), eps=0.1, init_g=init_g, **kwargs)

@@ -161,7 +161,8 @@ def test_the_loop_rewards_zero_until_the_seed_phase_ends_then_fits_once_and_rela
 
     rng = np.random.default_rng(5)
     demos = [_episode(np.ones(100, int), rng) for _ in range(2)]
-    rewarder = make_rewarder("otil", demos, preprocessor="motion_encoder", setting="atari")
+    # cold solves: the relabelled rewards are compared with a later call's exactly
+    rewarder = make_rewarder("otil", demos, preprocessor="motion_encoder", setting="atari", warm_start=False)
     rewarder.preprocessor.steps = 1000
     loop = LoopRewarder(rewarder=rewarder, agent=SimpleNamespace(seed_steps=500, num_actions=3))
     rb = PixelReplayBuffer(capacity=2000, frame_shape=(1, SIZE, SIZE), action_shape=(), frame_stack=K,

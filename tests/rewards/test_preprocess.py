@@ -88,7 +88,7 @@ def test_live_encoder_recomputes_every_episode_and_random_encoder_is_frozen():
     c = live.calls
     r(demos[0])
     assert live.calls == c + 1 + len(demos)
-    rnd = make_rewarder("otil", demos, preprocessor="random_encoder")
+    rnd = make_rewarder("otil", demos, preprocessor="random_encoder", warm_start=False)  # pure calls
     out1 = rnd(demos[2])
     rnd.sync(Counting())  # ignored: the random encoder never changes
     np.testing.assert_allclose(rnd(demos[2]), out1)

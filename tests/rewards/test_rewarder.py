@@ -252,3 +252,50 @@ def test_several_episodes_at_once_are_the_episodes_one_by_one(preset, demos):
     assert [len(r) for r in mixed] == [60, 40]
     with pytest.raises(Exception, match="NaN"):
         many.rewards([episodes[0], np.full((60, 6), np.nan)])
+
+
+def test_sinkhorn_warm_starts_from_the_last_episode_and_a_resume_keeps_it(demos):
+    # the same plan to within the tolerance, in fewer iterations; the potentials travel in the state
+    rng = np.random.default_rng(4)
+    base = smooth_traj(60, 6, 7)
+    episodes = [base + rng.normal(scale=0.02, size=base.shape).astype(np.float32) for _ in range(3)]
+    kw = {"preprocessor": "expert_standardize", "tol": 1e-5}  # fixed statistics: only the solver's start differs
+    warm, cold = make_rewarder("otil", demos, **kw), make_rewarder("otil", demos, warm_start=False, **kw)
+    for e in episodes[:2]:
+        rw, rc = warm(e), cold(e)
+        np.testing.assert_allclose(rw, rc, rtol=0, atol=1e-3 * np.abs(rc).max())
+    assert warm.last_info["iterations"] < cold.last_info["iterations"]
+    np.testing.assert_array_equal(cold(episodes[0]), cold(episodes[0]))  # cold calls are pure
+    resumed = make_rewarder("otil", demos, **kw)
+    resumed.load_state_dict(warm.state_dict())
+    np.testing.assert_array_equal(resumed(episodes[2]), warm(episodes[2]))
+    fresh = make_rewarder("otil", demos, **kw)
+    fresh.load_state_dict({**warm.state_dict(), "potentials": None})  # a checkpoint from before: a cold start
+    assert fresh(episodes[2]).tolist() != warm(episodes[2]).tolist()
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"warm_start": "yes"}, "warm_start must be True or False"),
+    ({"solver": "emd", "warm_start": True}, "warm_start applies to solver='sinkhorn'"),
+])
+def test_warm_start_is_checked(kw, match, demos):
+    from otil.rewards import RewarderInputError
+
+    with pytest.raises(RewarderInputError, match=match):
+        make_rewarder("otil", demos, **kw)
+    assert make_rewarder("otil", demos, solver="emd", warm_start=False).config.warm_start is False
+
+
+def test_a_warm_start_that_does_not_converge_in_a_cold_solves_iterations_restarts_cold(demos):
+    kw = {"preprocessor": "expert_standardize"}
+    warm, cold = make_rewarder("otil", demos, **kw), make_rewarder("otil", demos, warm_start=False, **kw)
+    agent = smooth_traj(60, 6, 8)
+    warm(agent)
+    n_cold = warm._cold_iterations
+    assert n_cold == warm.last_info["iterations"] > 10
+    # potentials far from any plan of this episode: their solve cannot converge within the budget
+    warm._potentials = torch.tensor(np.random.default_rng(0).uniform(-0.05, 0.05, size=warm._potentials.shape),
+                                    dtype=warm._potentials.dtype)
+    warm._cold_iterations = 10
+    np.testing.assert_array_equal(warm(agent), cold(agent))  # the restart is the cold solve
+    assert warm.last_info["converged"] and warm.last_info["iterations"] == 10 + cold.last_info["iterations"]

@@ -39,12 +39,17 @@ class SolverInfo:
         converged: whether every batch element reached the tolerance.
         value: per batch element, the objective the solver minimises
             (``<C, P>`` for linear programs, the GW / GDTW energy otherwise).
+        g: the column dual potentials ``(..., m)`` in cost units, where the solver has them (`sinkhorn` and
+            `sinkhorn_row_costs` with the stabilised method, else None): the plan is
+            P_ij = exp((f_i + g_j - C_ij) / eps) for some f. Passed back as ``init_g``, they warm-start a
+            solve against the same columns (the next agent episode against the same demo).
     """
 
     iterations: int
     marginal_error: Tensor
     converged: bool
     value: Tensor
+    g: Tensor | None = None
 
 
 def check_cost(C: Tensor, name: str = "C") -> Tensor:

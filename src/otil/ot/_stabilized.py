@@ -194,21 +194,63 @@ def _c_transform_kernel(C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor, b
     return alpha, beta, S
 
 
+#: a warm start's columns are lifted until their largest kernel entry is at least exp(-_WARM_LIFT)
+_WARM_LIFT = 10.0
+
+
+def _warm_kernel(C: Tensor, eps: float, beta0: Tensor, keep_r: Tensor, keep_c: Tensor, blocked: Tensor | None,
+                 out: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+    """Potentials and stabilised kernel from given column potentials ``beta0`` (units of eps): a warm start.
+
+    alpha_i = -max_j (beta0_j - C_ij / eps) (the c-transform of beta0), so every row of
+    K_ij = exp(alpha_i + beta_j - C_ij / eps) has an entry exactly 1; beta = beta0 except where a column's
+    largest entry would be below exp(-_WARM_LIFT), which is lifted to that (a column that the start gives
+    almost no mass would otherwise need a scaling of e^60 to reach its weight). The fixed point, and so the
+    plan to within ``tol``, does not depend on the start; the iterations do. Measured on Freeway's rewards
+    (an agent episode of 2042 steps against 10 demos, motion_encoder, eps 0.01): starting from the
+    potentials of the agent's previous episode (or one 15 episodes earlier) took 20-80 iterations per demo
+    where two c-transforms took 50-320, a solve 3.5x faster (docs/benchmarks/atari.md, 2026-12-24).
+    """
+    # padded columns start at -inf, so the first pass masks them; blocked entries and padded rows are filled
+    beta_in = torch.where(keep_c, beta0.to(C.dtype), torch.full_like(beta0, -math.inf, dtype=C.dtype))
+    S = torch.sub(beta_in.unsqueeze(-2), C, alpha=1.0 / eps, out=out)  # beta0_j - C_ij / eps
+    if blocked is not None:
+        S.masked_fill_(blocked, -math.inf)
+    if not bool(keep_r.all()):
+        S.masked_fill_(~keep_r.unsqueeze(-1), -math.inf)
+    alpha = S.amax(-1).neg_()
+    alpha = torch.where(torch.isfinite(alpha), alpha, torch.zeros_like(alpha))
+    S.add_(alpha.unsqueeze(-1))
+    lift = S.amax(-2).neg_().sub_(_WARM_LIFT).clamp_(min=0.0)  # columns whose largest entry is below e^-LIFT
+    lift = torch.where(keep_c & torch.isfinite(lift), lift, torch.zeros_like(lift))
+    beta = torch.where(keep_c, beta0.to(C.dtype), torch.zeros_like(lift)) + lift
+    if bool((lift > 0).any()):
+        S.add_(lift.unsqueeze(-2))
+    _exp_(S.clamp_(min=_LOG_FLOOR))  # the clamp lifts -inf to the floor: blocked entries and padding zeroed again
+    if blocked is not None:
+        S.masked_fill_(blocked, 0.0)
+    _zero_lines_(S, keep_r, keep_c)
+    return alpha, beta, S
+
+
 def _solve(
     C: Tensor, a: Tensor, b: Tensor, *, eps: float, max_iter: int, tol: float, check_every: int, omega: float, method: str,
-    blocked: Tensor | None = None, out: Tensor | None = None,
-) -> tuple[Tensor, Tensor, Tensor, int, Tensor]:
-    """Sinkhorn on a batch (B, n, m); returns (K, u, v, iterations, marginal error (B,)), the plan being
-    diag(u) K diag(v) (its caller builds it, or only what it needs of it: `sinkhorn_row_costs`).
+    blocked: Tensor | None = None, out: Tensor | None = None, init_beta: Tensor | None = None,
+) -> tuple[Tensor, Tensor, Tensor, int, Tensor, Tensor | None]:
+    """Sinkhorn on a batch (B, n, m); returns (K, u, v, iterations, marginal error (B,), beta (B, m)), the plan
+    being diag(u) K diag(v) (its caller builds it, or only what it needs of it: `sinkhorn_row_costs`), and
+    beta the column potentials of that plan in units of eps (None for ``method="log"``).
 
     ``blocked``: None, or a boolean (B, n, m), True where the plan must be exactly 0 (a mask's False).
     ``out``: a (B, n, m) tensor K may be built in (the returned K is then usually ``out``).
+    ``init_beta``: column potentials (B, m) in units of eps to start from (`_warm_kernel`), e.g. a previous
+    solve's against the same columns; None starts from two c-transforms.
     """
     keep_r, keep_c = a > 0, b > 0
     if method == "log":
         P, it, err = _solve_log(C, a, b, _safe_log(a), _safe_log(b), keep_r, keep_c, eps=eps, max_iter=max_iter,
                                 tol=tol, check_every=check_every, blocked=blocked)
-        return P, torch.ones_like(a), torch.ones_like(b), it, err
+        return P, torch.ones_like(a), torch.ones_like(b), it, err, None
     cpu = C.device.type == "cpu"
     if cpu:
         xp, mv, mvT = np, _mv_numpy, _mvT_numpy
@@ -227,10 +269,21 @@ def _solve(
     # every block: profiled, absorbing after every block (and the rebuilds it led to) took about a sixth of
     # an otil states reward. Every check below works on the scalings' extremes (one scalar per problem), not
     # on their logarithms: a block's bookkeeping is a handful of small operations.
-    alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
+    if init_beta is None:
+        alpha, beta, K = _c_transform_kernel(C, eps, keep_r, keep_c, blocked, out)
+    else:
+        alpha, beta, K = _warm_kernel(C, eps, init_beta, keep_r, keep_c, blocked, out)
     Kx = K.numpy() if cpu else K
     u, v = xp.ones_like(a_x), xp.ones_like(b_x)
     Kv = mv(Kx, v)
+    if init_beta is not None:
+        # u matched to the given potentials first (a plain half-step): an over-relaxed step from u = 1 would
+        # move away from a start that is already the fixed point (measured: 37 iterations from the converged
+        # potentials at omega 1.7, 5 with this)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = a_x / Kv
+        if kr_x is not None:
+            u = xp.where(kr_x, u, 1.0)
     drift = 0.0  # scalings absorbed in place since K was built from the potentials
     it = 0
     w = float(omega)
@@ -309,7 +362,7 @@ def _solve(
         if adapt and prev_err > rounding and log_rate is not None:
             w = _raise_omega(math.exp(log_rate), w)
         last = (it, prev_err)
-    return K, as_t(u), as_t(v), it, err
+    return K, as_t(u), as_t(v), it, err, beta + as_t(xp.log(v))
 
 
 _ADAPT = True  # raise omega from the observed rate (False: the fixed omega of before, for A/B measurements)
@@ -372,6 +425,18 @@ def _floor_(K: Tensor, blocked: Tensor | None, keep_r: Tensor, keep_c: Tensor) -
     if blocked is not None:
         K.masked_fill_(blocked, 0.0)
     _zero_padding_(K, keep_r, keep_c)
+
+
+def _zero_lines_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
+    """Zero K's padded rows and columns, touching only those (`_zero_padding_` passes over all of K: on
+    Freeway's 2042 x 2048 kernels a pass is about 14 ms, as long as 7 of the iteration's products)."""
+    for keep, dim in ((keep_r, 0), (keep_c, 1)):  # rows, then columns, of each (n, m) problem
+        if bool(keep.all()):
+            continue
+        for k in range(K.shape[0]):
+            idx = (~keep[k]).nonzero().squeeze(-1)
+            if idx.numel():
+                K[k].index_fill_(dim, idx, 0.0)
 
 
 def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:

@@ -31,14 +31,14 @@ def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
     method: Literal["stabilized", "log"] = ..., return_info: Literal[False] = ..., warn: bool = ...,
-    mask: Tensor | None = ..., out: Tensor | None = ...,
+    mask: Tensor | None = ..., out: Tensor | None = ..., init_g: Tensor | None = ...,
 ) -> Tensor: ...
 @overload
 def sinkhorn(
     C: Tensor, a: Tensor | None = ..., b: Tensor | None = ..., *, eps: float = ..., max_iter: int = ...,
     tol: float = ..., check_every: int = ..., omega: float = ...,
     method: Literal["stabilized", "log"] = ..., return_info: Literal[True], warn: bool = ...,
-    mask: Tensor | None = ..., out: Tensor | None = ...,
+    mask: Tensor | None = ..., out: Tensor | None = ..., init_g: Tensor | None = ...,
 ) -> tuple[Tensor, SolverInfo]: ...
 
 
@@ -58,6 +58,7 @@ def sinkhorn(
     warn: bool = True,
     mask: Tensor | None = None,
     out: Tensor | None = None,
+    init_g: Tensor | None = None,
 ) -> Tensor | tuple[Tensor, SolverInfo]:
     """Entropic OT plan of Eq. (11) for a batch of cost matrices.
 
@@ -87,13 +88,19 @@ def sinkhorn(
         out: optional contiguous tensor of ``C``'s shape, dtype and device, other than ``C``, that the plan
             is written into (a caller solving in a loop reuses one buffer: on a CPU, fresh memory costs a
             page fault per 4 KiB on first touch, measured at about a third of an otil states reward).
+        init_g: optional column potentials ``(..., m)`` in cost units to start from, typically the ``g`` of
+            an earlier solve's `SolverInfo` against the same columns; the plan is the same to within ``tol``,
+            in fewer iterations when the start is close (`otil.ot._stabilized._warm_kernel`). Only with
+            ``method="stabilized"``.
 
     Returns:
         The plan ``P`` with the shape of ``C`` (and the info when asked).
     """
     C, Cb, ab, bb, maskb, chunk = _setup(C, a, b, eps=eps, max_iter=max_iter, check_every=check_every,
                                          omega=omega, method=method, mask=mask)
+    beta0 = _init_beta(init_g, C, eps, method)
     B = Cb.shape[0]
+    g = torch.zeros_like(bb)
     if out is None:
         P = torch.empty_like(Cb)
     else:
@@ -102,11 +109,13 @@ def sinkhorn(
     it = 0
     for s in range(0, B, chunk):
         sl = slice(s, s + chunk)
-        K, u, v, it_s, err[sl] = _solve(
+        K, u, v, it_s, err[sl], beta = _solve(
             Cb[sl], ab[sl], bb[sl], eps=float(eps), max_iter=max_iter, tol=tol,
             check_every=check_every, omega=float(omega), method=method,
-            blocked=None if maskb is None else maskb[sl], out=P[sl],
+            blocked=None if maskb is None else maskb[sl], out=P[sl], init_beta=None if beta0 is None else beta0[sl],
         )
+        if beta is not None:
+            g[sl] = _potential(beta, bb[sl], eps)
         Ps = K.mul_(u.unsqueeze(-1)).mul_(v.unsqueeze(-2))  # the plan, in K's memory
         if Ps.data_ptr() != P[sl].data_ptr():  # built elsewhere (a rebuilt kernel, the log method)
             P[sl] = Ps
@@ -120,6 +129,7 @@ def sinkhorn(
         marginal_error=err.reshape(C.shape[:-2]),
         converged=bool((err < tol).all()),
         value=plan_value(C, P),
+        g=g.reshape(*C.shape[:-2], C.shape[-1]) if method == "stabilized" else None,
     )
     return P, info
 
@@ -139,6 +149,7 @@ def sinkhorn_row_costs(
     warn: bool = True,
     mask: Tensor | None = None,
     out: Tensor | None = None,
+    init_g: Tensor | None = None,
 ) -> tuple[Tensor, SolverInfo]:
     """The row costs sum_j C_ij P*_ij of `sinkhorn`'s plan P*, without building P*.
 
@@ -148,7 +159,7 @@ def sinkhorn_row_costs(
     take four passes over an (n, m) matrix (measured on the otil preset's rewards, see
     docs/benchmarks/rewarder.md). Same arguments and iterates as `sinkhorn`, so the results are
     ``(sinkhorn(C, a, b, ...) * C).sum(-1)`` to float32 rounding; ``out`` is scratch memory of C's
-    shape (the kernel is built in it; its contents are overwritten).
+    shape (the kernel is built in it; its contents are overwritten); ``init_g`` warm-starts as in `sinkhorn`.
 
     Returns:
         The row costs ``(..., n)`` and a `SolverInfo` whose ``value`` is their sum, <C, P*>.
@@ -156,36 +167,65 @@ def sinkhorn_row_costs(
     C, Cb, ab, bb, maskb, chunk = _setup(C, a, b, eps=eps, max_iter=max_iter, check_every=check_every,
                                          omega=omega, method=method, mask=mask)
     work = None if out is None else _check_out(out, C).view(Cb.shape)
-    rows, it, err = _row_costs(Cb, ab, bb, maskb, chunk, eps=float(eps), max_iter=max_iter, tol=tol,
-                               check_every=check_every, omega=float(omega), method=method, work=work)
+    rows, it, err, g = _row_costs(Cb, ab, bb, maskb, chunk, eps=float(eps), max_iter=max_iter, tol=tol,
+                                  check_every=check_every, omega=float(omega), method=method, work=work,
+                                  init_beta=_init_beta(init_g, C, eps, method))
     _warn_unconverged(warn, err, tol, max_iter, eps)
     info = SolverInfo(iterations=it, marginal_error=err.reshape(C.shape[:-2]), converged=bool((err < tol).all()),
-                      value=rows.sum(-1).reshape(C.shape[:-2]))
+                      value=rows.sum(-1).reshape(C.shape[:-2]),
+                      g=None if g is None else g.reshape(*C.shape[:-2], C.shape[-1]))
     return rows.reshape(*C.shape[:-2], rows.shape[-1]), info
 
 
 def _row_costs(Cb: Tensor, ab: Tensor, bb: Tensor, blocked: Tensor | None, chunk: int, *, eps: float, max_iter: int,
                tol: float, check_every: int, omega: float, method: str = "stabilized",
-               work: Tensor | None = None) -> tuple[Tensor, int, Tensor]:
+               work: Tensor | None = None, init_beta: Tensor | None = None,
+               ) -> tuple[Tensor, int, Tensor, Tensor | None]:
     """`sinkhorn_row_costs` on validated inputs: costs (B, n, m), weights (B, n) and (B, m) of unit mass,
-    blocked entries (B, n, m) or None, ``chunk`` problems at a time; ``work`` scratch of Cb's shape or None.
-    Returns (row costs (B, n), iterations, marginal errors (B,)). The rewarder calls it directly with the
+    blocked entries (B, n, m) or None, ``chunk`` problems at a time; ``work`` scratch of Cb's shape or None;
+    ``init_beta`` (B, m) starting column potentials in units of eps, or None.
+    Returns (row costs (B, n), iterations, marginal errors (B,), column potentials g (B, m) in cost units, None
+    for ``method="log"``). The rewarder calls it directly with the
     weights it validated once (`_setup` costs about 0.1 ms a call, 4% of an otil states reward)."""
     B, n, _ = Cb.shape
     rows = torch.empty(B, n, dtype=Cb.dtype, device=Cb.device)
     err = torch.empty(B, dtype=Cb.dtype, device=Cb.device)
+    g = torch.zeros_like(bb) if method == "stabilized" else None
     it = 0
     for s in range(0, B, chunk):
         sl = slice(s, s + chunk)
-        K, u, v, it_s, err[sl] = _solve(
+        K, u, v, it_s, err[sl], beta = _solve(
             Cb[sl], ab[sl], bb[sl], eps=eps, max_iter=max_iter, tol=tol, check_every=check_every, omega=omega,
             method=method, blocked=None if blocked is None else blocked[sl], out=None if work is None else work[sl],
+            init_beta=None if init_beta is None else init_beta[sl],
         )
+        if g is not None and beta is not None:
+            g[sl] = _potential(beta, bb[sl], eps)
         K.mul_(Cb[sl])  # K o C; blocked entries and padding stay 0
         Kv = torch.from_numpy(_mv_numpy(K.numpy(), v.numpy())) if K.device.type == "cpu" else _mv_torch(K, v)
         rows[sl] = Kv.mul_(u)
         it = max(it, it_s)
-    return rows, it, err
+    return rows, it, err, g
+
+
+def _init_beta(init_g: Tensor | None, C: Tensor, eps: float, method: str) -> Tensor | None:
+    """``init_g`` (..., m) in cost units, checked, as column potentials (B, m) in units of eps; None stays None."""
+    if init_g is None:
+        return None
+    if method != "stabilized":
+        raise OTInputError("init_g warm-starts the stabilised iteration only: use method='stabilized'")
+    if not isinstance(init_g, Tensor) or init_g.shape != C.shape[:-2] + C.shape[-1:]:
+        got = tuple(init_g.shape) if isinstance(init_g, Tensor) else type(init_g).__name__
+        raise OTInputError(f"init_g must be a tensor of shape {tuple(C.shape[:-2] + C.shape[-1:])} (C's batch and "
+                           f"columns), got {got}")
+    if not bool(torch.isfinite(init_g).all()):
+        raise OTInputError("init_g has non-finite entries")
+    return init_g.to(device=C.device, dtype=C.dtype).reshape(-1, C.shape[-1]) / eps
+
+
+def _potential(beta: Tensor, b: Tensor, eps: float) -> Tensor:
+    """Column potentials in cost units from ``beta`` (units of eps), 0 on padded (zero-weight) columns."""
+    return torch.where(b > 0, beta * eps, torch.zeros_like(beta))
 
 
 def _setup(C: Tensor, a: Tensor | None, b: Tensor | None, *, eps: float, max_iter: int, check_every: int,

@@ -187,6 +187,7 @@ class EncoderPreprocessor(Preprocessor):
     """
 
     pixels_ok = True
+    chunk = _CHUNK  # frames per forward pass
 
     def __init__(self, *, mode: str, encoder: nn.Module | None = None, seed: int = 0, device: str | torch.device = "cpu") -> None:
         super().__init__(device=device)
@@ -239,7 +240,7 @@ class EncoderPreprocessor(Preprocessor):
         param = next(iter(self.net.parameters()), None)  # a fixed transform (pooling) may have none
         dev = self.device if param is None else param.device
         t = torch.as_tensor(x)
-        out = [self.net(t[i : i + _CHUNK].to(dev)).flatten(1).float() for i in range(0, len(t), _CHUNK)]
+        out = [self.net(t[i : i + self.chunk].to(dev)).flatten(1).float() for i in range(0, len(t), self.chunk)]
         return torch.cat(out).to(self.device)
 
     def state_dict(self) -> dict[str, Any]:
@@ -291,6 +292,10 @@ class MotionPreprocessor(EncoderPreprocessor):
     """``motion_encoder``: an inverse-dynamics embedding of what the last action moved (`otil.rewards.motion`),
     trained on the agent's own seed-phase play by `fit_play` (the training loop calls it once, before the
     agent's first update, and relabels the episodes already stored), then frozen."""
+
+    #: its activations at 128 frames (16 x 42 x 42 floats each) stay in cache: measured, one Freeway episode
+    #: in 0.33 s at 128 frames a pass against 1.1 s at 512 (channels-last, one thread, 2-core AMD EPYC)
+    chunk = 128
 
     def __init__(self, *, seed: int = 0, device: str | torch.device = "cpu", steps: int = 2000) -> None:
         super().__init__(mode="random_encoder", seed=seed, device=device)

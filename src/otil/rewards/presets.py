@@ -58,7 +58,7 @@ from otil.rewards.config import (
 from otil.rewards.inputs import demo_arrays
 from otil.rewards.rewarder import Rewarder
 from otil.rewards.squash import SQUASHES
-from otil.suggest import did_you_mean
+from otil.suggest import boolean, did_you_mean
 
 #: the paper's five presets, then newer work (module doc)
 PAPER_PRESETS = ("otil", "pwil", "sil", "gwil", "gdtw")
@@ -92,7 +92,7 @@ OVERRIDE_TYPES: dict[str, type] = {
     "beta": float, "eps": float, "num_demos": int, "update_every": int, "subsample": int, "max_iter": int, "tol": float,
     "eps_mode": str, "embedding": str, "sync_steps": int, "mask": str, "mask_width": int, "context": int,
     "tau_a": float, "tau_b": float, "reward_norm": str, "subsample_offset": str, "omega": float,
-    "tcn_arch": str,
+    "tcn_arch": str, "warm_start": boolean,
 }
 OVERRIDES = tuple(OVERRIDE_TYPES)
 
@@ -133,7 +133,8 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
                   subsample=None, max_iter=None, tol=None, squash="linear", eps_mode="absolute", embedding="conv",
                   sync_steps=0, mask="none", mask_width=TEMPORAL_OT_MASK_K, context=1,
                   tau_a=None, tau_b=None, reward_norm="none",
-                  subsample_offset="first", omega=None, tcn_arch="nature" if setting == "atari" else "drqv2")
+                  subsample_offset="first", omega=None, tcn_arch="nature" if setting == "atari" else "drqv2",
+                  warm_start=True)
     if preset in ("temporal_ot", "orca", "min_distance", "segment_matching"):
         out = {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize", "cost": "cosine",
                "aggregate": "argmax"}
@@ -204,6 +205,8 @@ def resolve_config(preset: str, *, pixels: bool, setting: str | None = None,
         if name in ("top_k", "num_demos", "update_every", "subsample", "max_iter"):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise RewarderInputError(f"{name} must be an integer >= 1, got {value!r}")
+        if name == "warm_start" and not isinstance(value, bool):
+            raise RewarderInputError(f"warm_start must be True or False, got {value!r}")
         if name == "omega" and (isinstance(value, bool) or not isinstance(value, (int, float))):
             raise RewarderInputError(f"omega must be a number in [1, 2) (1: plain Sinkhorn), got {value!r}")
         if name in ("scale", "beta", "eps", "tol", "omega"):
@@ -246,6 +249,8 @@ def _check_combination(r: dict[str, Any], overrides: dict[str, Any]) -> None:
                                  "squash of a plan; the exp squash already rescales by T, and ORCA's coverage has no mass")
     if r["subsample_offset"] != "first" and r["aggregate"] != "concat":
         raise RewarderInputError("subsample_offset applies to aggregate='concat' (PWIL's subsampled demos)")
+    if "warm_start" in overrides and r["warm_start"] and solver != "sinkhorn":
+        raise RewarderInputError(f"warm_start applies to solver='sinkhorn' (its column potentials), not {solver!r}")
     if "tcn_arch" in overrides and r["preprocessor"] != "tcn_encoder":
         raise RewarderInputError(f"tcn_arch applies to preprocessor='tcn_encoder', not {r['preprocessor']!r}")
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import inspect
 import warnings
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -119,6 +120,8 @@ class Rewarder:
         self._context: Tensor | None = None  # (K, N, M, k): the demos' forward-shifted copies
         self._band: tuple[int, Tensor] | None = None  # (agent length, (N, n, M) band mask)
         self._work: tuple[Tensor, Tensor] | None = None  # a CPU chunk's cost and plan buffers, kept between calls
+        self._potentials: Tensor | None = None  # (N, M): each demo's Sinkhorn column potentials, last solve (`_pseudo`)
+        self._cold_iterations = 0  # the iterations of the last solve from a cold start (`_warm_or_cold`'s budget)
         self.last_info: dict[str, Any] = {}
 
     def __repr__(self) -> str:
@@ -225,11 +228,12 @@ class Rewarder:
                                            width=self._expert_mask.shape[-1], device=self.device))
         return self._band[1]
 
-    def _row_costs(self, C: Tensor, mask: Tensor, band: Tensor | None, out: Tensor | None = None) -> tuple[Tensor, Any]:
+    def _row_costs(self, C: Tensor, mask: Tensor, band: Tensor | None, out: Tensor | None = None,
+                   init_g: Tensor | None = None) -> tuple[Tensor, Any]:
         """sum_j C_ij P_ij (B, n) of the plan P for costs C and demo weights ``mask`` (the solver, masked by
         ``band`` or unbalanced), and the solve's info. A balanced Sinkhorn gives them without building the plan
-        (`otil.ot.sinkhorn_row_costs`, its kernel in ``out`` when given); other solvers' plans are multiplied
-        by C in place."""
+        (`otil.ot.sinkhorn_row_costs`, its kernel in ``out`` when given) and starts from the column potentials
+        ``init_g`` (B, M) when given; other solvers' plans are multiplied by C in place."""
         cfg = self.config
         kw = self._solver_kwargs(C, mask)
         if band is not None:
@@ -237,22 +241,53 @@ class Rewarder:
         if cfg.solver == "sinkhorn" and (cfg.tau_a is not None or cfg.tau_b is not None):
             kw.update(tau_a=cfg.tau_a, tau_b=cfg.tau_b)
             P, info = ot.sinkhorn_unbalanced(C, None, mask, return_info=True, **kw)
-        elif cfg.solver == "sinkhorn" and band is None and C.dim() == 3:
-            # its own costs and demo weights, valid by construction: the solver's checks are skipped
-            kw = {**_ROW_COSTS_DEFAULTS, **kw}
-            kw.pop("warn")
-            a = torch.full(C.shape[:-1], 1.0 / C.shape[-2], dtype=C.dtype, device=C.device)
-            b = (mask / mask.sum(-1, keepdim=True)).to(C.dtype)
-            rows, it, err = _row_costs(C, a, b, None, _chunk_size(C), work=out, **kw)
-            return rows, ot.SolverInfo(iterations=it, marginal_error=err, converged=bool((err < kw["tol"]).all()),
-                                       value=rows.sum(-1))
         elif cfg.solver == "sinkhorn":
-            return ot.sinkhorn_row_costs(C, None, mask, out=out, **kw)
+            if band is None and C.dim() == 3:
+                # its own costs and demo weights, valid by construction: the solver's checks are skipped
+                kw = {**_ROW_COSTS_DEFAULTS, **kw}
+                kw.pop("warn")
+                a = torch.full(C.shape[:-1], 1.0 / C.shape[-2], dtype=C.dtype, device=C.device)
+                b = (mask / mask.sum(-1, keepdim=True)).to(C.dtype)
+
+                def solve(init: Tensor | None, max_iter: int) -> tuple[Tensor, Any]:
+                    beta0 = None if init is None else init / kw["eps"]
+                    rows, it, err, g = _row_costs(C, a, b, None, _chunk_size(C), work=out, init_beta=beta0,
+                                                  **{**kw, "max_iter": max_iter})
+                    return rows, ot.SolverInfo(iterations=it, marginal_error=err, value=rows.sum(-1), g=g,
+                                               converged=bool((err < kw["tol"]).all()))
+            else:
+                def solve(init: Tensor | None, max_iter: int) -> tuple[Tensor, Any]:
+                    return ot.sinkhorn_row_costs(C, None, mask, out=out, init_g=init, **{**kw, "max_iter": max_iter})
+
+            cap = int(kw.get("max_iter", _ROW_COSTS_DEFAULTS["max_iter"]))
+            return self._warm_or_cold(solve, init_g, cap)
         else:
             P, info = getattr(ot, cfg.solver)(C, None, mask, return_info=True, **kw)
         if cfg.solver in PATH_SOLVERS:
             P.div_(C.shape[-2])
         return P.mul_(C).sum(-1), info  # in place: no third (b, n, M) tensor
+
+    def _warm_or_cold(self, solve: Any, init_g: Tensor | None, cap: int) -> tuple[Tensor, Any]:
+        """``solve(init_g, max_iter)`` warm-started, with a cold restart if that has not converged within the
+        iterations the last cold solve took; cold (and that count noted) without ``init_g``.
+
+        A start from the previous episode is not always closer than two c-transforms: measured on Freeway
+        (motion_encoder, 2042 steps), the potentials of a random-play episode took an expert's episode 1000
+        iterations without converging against 151 from cold on some demos, where a random episode after a
+        random episode took 20-60 against 130-220. The restart bounds a warm solve at about two cold ones (a
+        budget of half the cold count restarted more solves that would have converged: measured slower).
+        """
+        if init_g is None:
+            rows, info = solve(None, cap)
+            self._cold_iterations = int(info.iterations)
+            return rows, info
+        budget = min(cap, max(self._cold_iterations or cap, 10))
+        rows, info = solve(init_g, budget)
+        if info.converged or budget >= cap:
+            return rows, info
+        rows, cold = solve(None, cap)
+        self._cold_iterations = int(cold.iterations)
+        return rows, replace(cold, iterations=info.iterations + cold.iterations)
 
     @property
     def _chunked(self) -> bool:
@@ -277,10 +312,19 @@ class Rewarder:
         batch, of which page faults on the two fresh (N, n, M) tensors were 16 ms; see docs/benchmarks/rewarder.md);
         the memory of a call is then a chunk's, not all demos'. Elsewhere, and with a relative eps (which scales
         with the largest cost over all demos), the batch is one solve.
+
+        A balanced Sinkhorn starts from each demo's column potentials of the last solve against it (a warm
+        start, `otil.ot.sinkhorn`'s ``init_g``): the plan is the same to within the solver's tolerance, in
+        fewer iterations (on Freeway's 2042-step episodes 3.5x fewer, docs/benchmarks/atari.md).
         """
         cfg = self.config
         B, M = mask.shape
         band = self._band_mask(n)
+        warm, N = self._potentials, (B if demo_of is None else len(self.demos))
+        if not cfg.warm_start or warm is None or warm.shape != (N, M):
+            warm = None
+        elif demo_of is not None:
+            warm = warm[demo_of]
         chunk, work = self._chunk(B, n, M), None
         if self._chunked:
             if self._work is None or self._work[0].shape != (chunk, n, M) or self._work[0].dtype != dtype:
@@ -292,10 +336,13 @@ class Rewarder:
             size = sl.stop - sl.start
             C = cost_of(sl, None if work is None else work[0][:size])
             b = None if band is None else band[sl] if demo_of is None else band[demo_of[sl]]
-            rows, info = self._row_costs(C, mask[sl], b, out=None if work is None else work[1][:size])
+            rows, info = self._row_costs(C, mask[sl], b, out=None if work is None else work[1][:size],
+                                         init_g=None if warm is None else warm[sl])
             pseudo.append(rows.neg_())  # Eq. (5)
             infos.append(info)
             del C
+        if cfg.warm_start and all(i.g is not None for i in infos):  # each demo's last (several episodes: the last's)
+            self._potentials = torch.cat([i.g.reshape(-1, M) for i in infos])[-N:].clone()
         if len(infos) == 1:
             return pseudo[0], infos[0]
         info = ot.SolverInfo(
@@ -496,7 +543,8 @@ class Rewarder:
 
     def state_dict(self) -> dict[str, Any]:
         return {"config": self.config.to_dict(), "episodes": self.episodes, "non_converged": self.non_converged,
-                "preprocessor": self.preprocessor.state_dict(), "normalizer": self.normalizer.state_dict()}
+                "preprocessor": self.preprocessor.state_dict(), "normalizer": self.normalizer.state_dict(),
+                "potentials": self._potentials, "cold_iterations": self._cold_iterations}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         saved = {**CONFIG_DEFAULTS, **state["config"]}  # a checkpoint from before a field existed has its default
@@ -506,6 +554,9 @@ class Rewarder:
         self.non_converged = int(state.get("non_converged", 0))
         self.preprocessor.load_state_dict(state["preprocessor"])
         self.normalizer.load_state_dict(state.get("normalizer", {}))
+        pot = state.get("potentials")  # absent before 2026-12-24: the next solve starts cold
+        self._potentials = pot.to(self.device) if isinstance(pot, Tensor) else None
+        self._cold_iterations = int(state.get("cold_iterations", 0))
         self._cache_version = -1
 
 
