@@ -14,8 +14,8 @@ features, so the demos are embedded once. For each rewarder this times, per agen
 - solve: cost, Sinkhorn and the pseudo-rewards (the rest of the call);
 
 and, for the share, one episode's DQN updates (one per 4 agent steps, Table 2, batch 64) and env steps.
-The first three rewarders are timed on one agent episode (a demo held out of the set) called ``--rounds``
-times. ``motion_encoder`` learns from the agent's play: it is fitted on ``--play-episodes`` uniformly random
+The first two rewarders are timed on one agent episode (a demo held out of the set) called ``--rounds``
+times, with cold solves. ``motion_encoder`` learns from the agent's play: it is fitted on ``--play-episodes`` uniformly random
 episodes (the seed phase's kind), then timed over a sequence of different agent episodes (the random ones,
 then the held-out demo), once with cold solves (``warm_start=False``) and once warm-started from the previous
 episode's potentials (the default): a warm start timed on one episode called again would start at its own
@@ -103,8 +103,11 @@ def main() -> None:
     builds: list[str] = []
     print("\n| rewarder | embed (s) | demos after a sync (s) | solve (s) | rewarder per episode (s) | share of an episode |")
     print("|---|---:|---:|---:|---:|---:|")
-    for label, overrides, syncs in (("otil, the paper's (target_encoder, synced every episode)", {}, True),
-                                    ("otil --preprocessor tcn_encoder (frozen)", {"preprocessor": "tcn_encoder"}, False)):
+    # cold solves: these two are timed on one episode called again, where a warm start would begin at its own plan
+    for label, overrides, syncs in (("otil, the paper's (target_encoder, synced every episode), cold solves",
+                                     {"warm_start": False}, True),
+                                    ("otil --preprocessor tcn_encoder (frozen), cold solves",
+                                     {"preprocessor": "tcn_encoder", "warm_start": False}, False)):
         t0 = time.perf_counter()
         rw = make_method_rewarder("otil", rest, agent=agent, setting="atari", device="cpu", seed=0,
                                   overrides=overrides)  # a target encoder is synced at build

@@ -2,8 +2,9 @@
 
 Run:  python benchmarks/warm_start.py [--reps 5] [--threads 1]
 
-The rewarder keeps each demo's column potentials of its last solve and starts the next episode's solve from them
-(`otil.ot._stabilized._warm_kernel`; ``warm_start=False`` starts every solve from two c-transforms). A warm start
+With ``warm_start=True`` (the Atari default) the rewarder keeps each demo's column potentials of its last solve and
+starts the next episode's solve from them (`otil.ot._stabilized._warm_kernel`); ``warm_start=False`` (the DMC
+default, chosen by this script's numbers) starts every solve from two c-transforms. A warm start
 timed on one episode called again would start at its own fixed point, so each rewarder here scores a sequence of
 different agent episodes, alternating, and never the same one twice in a row:
 
@@ -65,7 +66,7 @@ def main() -> None:
         for a in agents:  # the same rolling statistics as the sequence's own calls: a fresh rewarder per agent
             ref = make_rewarder("otil", demos, tol=1e-6, max_iter=50_000, warm_start=False)
             refs.append(ref(a))
-        rw = {False: make_rewarder("otil", demos, warm_start=False), True: make_rewarder("otil", demos)}
+        rw = {False: make_rewarder("otil", demos, warm_start=False), True: make_rewarder("otil", demos, warm_start=True)}
         times: dict[bool, list[float]] = {False: [], True: []}
         iters: dict[bool, list[int]] = {False: [], True: []}
         gap = {False: 0.0, True: 0.0}

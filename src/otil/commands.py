@@ -270,9 +270,10 @@ REWARD_FLAGS = {
     "max-iter": ("max_iter", int, "solver iteration cap"),
     "tol": ("tol", float, "solver tolerance (sinkhorn: marginal error; sinkhorn_log: the columns' L2 error)"),
     "omega": ("omega", float, "sinkhorn's over-relaxation factor in [1, 2) (default 1.7; 1: plain Sinkhorn)"),
-    "warm-start": ("warm_start", boolean, "true (default) or false: sinkhorn starts each demo's solve from its "
-                   "potentials of the previous episode's (the same plan to within --tol, 3-4x fewer iterations on "
-                   "Atari); false makes an episode's rewards independent of the episodes before it"),
+    "warm-start": ("warm_start", boolean, "true or false: sinkhorn starts each demo's solve from its potentials "
+                   "of the previous episode's (the same plan to within --tol; about 3x fewer iterations on Atari, "
+                   "where it is the default); false (the DMC default) makes an episode's rewards independent of "
+                   "the episodes before it"),
 }
 
 

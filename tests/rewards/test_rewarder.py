@@ -260,16 +260,18 @@ def test_sinkhorn_warm_starts_from_the_last_episode_and_a_resume_keeps_it(demos)
     base = smooth_traj(60, 6, 7)
     episodes = [base + rng.normal(scale=0.02, size=base.shape).astype(np.float32) for _ in range(3)]
     kw = {"preprocessor": "expert_standardize", "tol": 1e-5}  # fixed statistics: only the solver's start differs
-    warm, cold = make_rewarder("otil", demos, **kw), make_rewarder("otil", demos, warm_start=False, **kw)
+    warm, cold = make_rewarder("otil", demos, warm_start=True, **kw), make_rewarder("otil", demos, **kw)
+    assert cold.config.warm_start is False  # the DMC default
+    assert make_rewarder("otil", demos, setting="atari").config.warm_start is True  # the Atari default
     for e in episodes[:2]:
         rw, rc = warm(e), cold(e)
         np.testing.assert_allclose(rw, rc, rtol=0, atol=1e-3 * np.abs(rc).max())
     assert warm.last_info["iterations"] < cold.last_info["iterations"]
     np.testing.assert_array_equal(cold(episodes[0]), cold(episodes[0]))  # cold calls are pure
-    resumed = make_rewarder("otil", demos, **kw)
+    resumed = make_rewarder("otil", demos, warm_start=True, **kw)
     resumed.load_state_dict(warm.state_dict())
     np.testing.assert_array_equal(resumed(episodes[2]), warm(episodes[2]))
-    fresh = make_rewarder("otil", demos, **kw)
+    fresh = make_rewarder("otil", demos, warm_start=True, **kw)
     fresh.load_state_dict({**warm.state_dict(), "potentials": None})  # a checkpoint from before: a cold start
     assert fresh(episodes[2]).tolist() != warm(episodes[2]).tolist()
 
@@ -288,7 +290,7 @@ def test_warm_start_is_checked(kw, match, demos):
 
 def test_a_warm_start_that_does_not_converge_in_a_cold_solves_iterations_restarts_cold(demos):
     kw = {"preprocessor": "expert_standardize"}
-    warm, cold = make_rewarder("otil", demos, **kw), make_rewarder("otil", demos, warm_start=False, **kw)
+    warm, cold = make_rewarder("otil", demos, warm_start=True, **kw), make_rewarder("otil", demos, **kw)
     agent = smooth_traj(60, 6, 8)
     warm(agent)
     n_cold = warm._cold_iterations

@@ -209,7 +209,7 @@ def _warm_kernel(C: Tensor, eps: float, beta0: Tensor, keep_r: Tensor, keep_c: T
     plan to within ``tol``, does not depend on the start; the iterations do. Measured on Freeway's rewards
     (an agent episode of 2042 steps against 10 demos, motion_encoder, eps 0.01): starting from the
     potentials of the agent's previous episode (or one 15 episodes earlier) took 20-80 iterations per demo
-    where two c-transforms took 50-320, a solve 3.5x faster (docs/benchmarks/atari.md, 2026-12-24).
+    where two c-transforms took 50-320, a solve about 3x faster (docs/benchmarks/atari.md, 2026-12-24).
     """
     # padded columns start at -inf, so the first pass masks them; blocked entries and padded rows are filled
     beta_in = torch.where(keep_c, beta0.to(C.dtype), torch.full_like(beta0, -math.inf, dtype=C.dtype))

@@ -101,10 +101,11 @@ class RewarderConfig:
     """the conv network ``tcn_encoder`` trains on the demos: drqv2 (DrQ-v2's four 3x3 convolutions, 32
     channels: DMC pixels) or nature (the Nature DQN's three convolutions, the Atari default: about 5x fewer
     multiply-adds per 84 x 84 frame, so that the rewarder stays cheap on episodes of thousands of steps)"""
-    warm_start: bool = True
+    warm_start: bool = False
     """sinkhorn: start each demo's solve from its column potentials of the rewarder's previous solve (the plan
-    is the same to within ``tol``, in 3-4x fewer iterations on Atari's long episodes); False: every call starts
-    from two c-transforms, so that its rewards depend on its episode only"""
+    is the same to within ``tol``, in about 3x fewer iterations on Freeway's 2,000-step episodes; the Atari
+    default); False (DMC states and pixels, where it measured 0.56-1.38x): every call starts from two
+    c-transforms, so that its rewards depend on its episode only"""
     overrides: tuple[str, ...] = field(default=())
     """names set explicitly by the caller (for error messages and logs)"""
 

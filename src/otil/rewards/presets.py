@@ -134,7 +134,7 @@ def preset_defaults(preset: str, *, pixels: bool, setting: str | None = None) ->
                   sync_steps=0, mask="none", mask_width=TEMPORAL_OT_MASK_K, context=1,
                   tau_a=None, tau_b=None, reward_norm="none",
                   subsample_offset="first", omega=None, tcn_arch="nature" if setting == "atari" else "drqv2",
-                  warm_start=True)
+                  warm_start=setting == "atari")  # measured: docs/benchmarks/rewarder.md (2026-12-24)
     if preset in ("temporal_ot", "orca", "min_distance", "segment_matching"):
         out = {**common, "preprocessor": "target_encoder" if pixels else "agent_standardize", "cost": "cosine",
                "aggregate": "argmax"}

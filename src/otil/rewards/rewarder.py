@@ -313,9 +313,9 @@ class Rewarder:
         the memory of a call is then a chunk's, not all demos'. Elsewhere, and with a relative eps (which scales
         with the largest cost over all demos), the batch is one solve.
 
-        A balanced Sinkhorn starts from each demo's column potentials of the last solve against it (a warm
-        start, `otil.ot.sinkhorn`'s ``init_g``): the plan is the same to within the solver's tolerance, in
-        fewer iterations (on Freeway's 2042-step episodes 3.5x fewer, docs/benchmarks/atari.md).
+        With ``warm_start`` a balanced Sinkhorn starts from each demo's column potentials of the last solve
+        against it (`otil.ot.sinkhorn`'s ``init_g``; `_warm_or_cold`): the plan is the same to within the
+        solver's tolerance, in fewer iterations (on Freeway's 2042-step episodes about 3x, docs/benchmarks/atari.md).
         """
         cfg = self.config
         B, M = mask.shape
