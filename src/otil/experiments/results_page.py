@@ -167,7 +167,8 @@ def cells() -> dict[str, list[Cell]]:
                           {"rl": ["atari_freeway/dqn_450k"], "otil": ["atari_freeway/otil_500k"],
                            "otil --preprocessor tcn_encoder": ["atari_freeway/otil_tcn_500k"],
                            "otil --preprocessor motion_encoder": ["atari_freeway/otil_motionconv_500k",
-                                                                  "atari_freeway/otil_motionconv_500k_s1"],
+                                                                  "atari_freeway/otil_motionconv_500k_s1",
+                                                                  "atari_freeway/otil_motionconv_500k_s2"],
                            "otil --preprocessor motion_encoder, its first version (an MLP, 01092a1)":
                                ["atari_freeway/otil_motion_500k"]}),
         ],
