@@ -104,7 +104,7 @@ class RewarderConfig:
     warm_start: bool = False
     """sinkhorn: start each demo's solve from its column potentials of the rewarder's previous solve (the plan
     is the same to within ``tol``, in about 3x fewer iterations on Freeway's 2,000-step episodes; the Atari
-    default); False (DMC states and pixels, where it measured 0.56-1.38x): every call starts from two
+    default); False (DMC: on states it measured 0.56-1.38x; pixels not measured): every call starts from two
     c-transforms, so that its rewards depend on its episode only"""
     overrides: tuple[str, ...] = field(default=())
     """names set explicitly by the caller (for error messages and logs)"""
