@@ -229,7 +229,7 @@ def _warm_kernel(C: Tensor, eps: float, beta0: Tensor, keep_r: Tensor, keep_c: T
     _exp_(S.clamp_(min=_LOG_FLOOR))  # the clamp lifts -inf to the floor: blocked entries and padding zeroed again
     if blocked is not None:
         S.masked_fill_(blocked, 0.0)
-    _zero_lines_(S, keep_r, keep_c)
+    _zero_padding_(S, keep_r, keep_c)
     return alpha, beta, S
 
 
@@ -427,23 +427,20 @@ def _floor_(K: Tensor, blocked: Tensor | None, keep_r: Tensor, keep_c: Tensor) -
     _zero_padding_(K, keep_r, keep_c)
 
 
-def _zero_lines_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
-    """Zero K's padded rows and columns, touching only those (`_zero_padding_` passes over all of K: on
-    Freeway's 2042 x 2048 kernels a pass is about 14 ms, as long as 7 of the iteration's products)."""
+def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
+    """Zero K's padded rows and columns. On a CPU touching only those (a broadcast product passes over all of K:
+    on Freeway's 2042 x 2048 kernels a pass is about 14 ms, as long as 7 of the iteration's products); on an
+    accelerator in one product (a pass is cheap there, a per-problem loop is not)."""
     for keep, dim in ((keep_r, 0), (keep_c, 1)):  # rows, then columns, of each (n, m) problem
         if bool(keep.all()):
+            continue
+        if K.device.type != "cpu":
+            K.mul_(keep.unsqueeze(-1 if dim == 0 else -2).to(K.dtype))
             continue
         for k in range(K.shape[0]):
             idx = (~keep[k]).nonzero().squeeze(-1)
             if idx.numel():
                 K[k].index_fill_(dim, idx, 0.0)
-
-
-def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
-    if not bool(keep_r.all()):
-        K.mul_(keep_r.unsqueeze(-1).to(K.dtype))
-    if not bool(keep_c.all()):
-        K.mul_(keep_c.unsqueeze(-2).to(K.dtype))
 
 
 def _solve_log(C: Tensor, a: Tensor, b: Tensor, la: Tensor, lb: Tensor, keep_r: Tensor, keep_c: Tensor, *,
