@@ -272,3 +272,23 @@ def test_warm_start_with_padded_columns(rng):
 def test_bad_warm_start(init_g, kwargs, match):
     with pytest.raises(OTInputError, match=match):
         sinkhorn(torch.rand(1, 4, 5), eps=0.1, init_g=init_g, **kwargs)
+
+
+def test_a_rebuilt_kernel_with_padding_does_not_overflow(rng, monkeypatch):
+    # The kernel is rebuilt from the potentials (exp(alpha_i + beta_j - C_ij / eps)) once the absorbed scalings
+    # have drifted; forced here at every absorb. Costs in [1, 2] at eps 0.01 put alpha near 100-200, so a padded
+    # column (potential 0, cost 0 here) would be exp(100+) = inf in float32 before it is zeroed: a warning on a
+    # CPU, and inf * 0 = NaN where padding is zeroed by a product. Seen in a Freeway run (demos of unequal length).
+    from otil.ot import _stabilized
+
+    monkeypatch.setattr(_stabilized, "_ABSORB", 0.0)
+    monkeypatch.setattr(_stabilized, "_REBUILD", 0.0)
+    C = torch.tensor(rng.uniform(1, 2, size=(2, 40, 50)), dtype=torch.float32)
+    C[1, :, 35:] = 0.0
+    b = torch.zeros(2, 50)
+    b[0], b[1, :35] = 1 / 50, 1 / 35
+    with np.errstate(over="raise", invalid="raise"):
+        P, info = sinkhorn(C, None, b, eps=0.01, tol=1e-4, max_iter=5_000, return_info=True)
+    assert info.converged and torch.isfinite(P).all() and P[1, :, 35:].abs().max() == 0
+    ref = pot_plan(C[1, :, :35].double().numpy(), np.full(40, 1 / 40), np.full(35, 1 / 35), 0.01)
+    assert np.abs(P[1, :, :35].double().numpy() - ref).sum() < 1e-3

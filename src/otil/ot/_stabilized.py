@@ -69,12 +69,20 @@ def _mvT_torch(K: Tensor, u: Tensor) -> Tensor:
     return torch.bmm(u.unsqueeze(-2), K).squeeze(-2)
 
 
-def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, blocked: Tensor | None = None) -> Tensor:
+def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, blocked: Tensor | None = None,
+            keep_r: Tensor | None = None, keep_c: Tensor | None = None) -> Tensor:
     """exp(alpha_i + beta_j - C_ij / eps), floored at exp(_LOG_FLOOR); potentials in units of eps.
 
     Built in one new tensor with in-place passes; exactly 0 where ``blocked`` (a boolean mask) is True
-    (set before exp: potentials can be large there, and exp would overflow).
+    (set before exp: potentials can be large there, and exp would overflow). Padded rows and columns
+    (False in ``keep_r`` / ``keep_c``) enter at -inf, so they come out at the floor, never inf (a padded
+    column's potential is 0 while a row's reaches C / eps, about 200 for the cosine cost at eps 0.01: its
+    exp overflowed float32, and a product zeroing it made NaN); the caller zeroes them.
     """
+    if keep_r is not None:
+        alpha = alpha.masked_fill(~keep_r, -math.inf)
+    if keep_c is not None:
+        beta = beta.masked_fill(~keep_c, -math.inf)
     X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps).clamp_(min=_LOG_FLOOR)
     if blocked is not None:
         X.masked_fill_(blocked, -math.inf)
@@ -327,7 +335,7 @@ def _solve(
                     K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))
                     _floor_(K, blocked, keep_r, keep_c)
                 else:
-                    K = _kernel(alpha, beta, C, eps, blocked)
+                    K = _kernel(alpha, beta, C, eps, blocked, keep_r, keep_c)
                     _zero_padding_(K, keep_r, keep_c)
                 Kx = K.numpy() if cpu else K
                 u, v = xp.ones_like(a_x), xp.ones_like(b_x)
@@ -430,12 +438,12 @@ def _floor_(K: Tensor, blocked: Tensor | None, keep_r: Tensor, keep_c: Tensor) -
 def _zero_padding_(K: Tensor, keep_r: Tensor, keep_c: Tensor) -> None:
     """Zero K's padded rows and columns. On a CPU touching only those (a broadcast product passes over all of K:
     on Freeway's 2042 x 2048 kernels a pass is about 14 ms, as long as 7 of the iteration's products); on an
-    accelerator in one product (a pass is cheap there, a per-problem loop is not)."""
+    accelerator in one broadcast fill (a pass is cheap there, a per-problem loop is not)."""
     for keep, dim in ((keep_r, 0), (keep_c, 1)):  # rows, then columns, of each (n, m) problem
         if bool(keep.all()):
             continue
         if K.device.type != "cpu":
-            K.mul_(keep.unsqueeze(-1 if dim == 0 else -2).to(K.dtype))
+            K.masked_fill_(~keep.unsqueeze(-1 if dim == 0 else -2), 0.0)  # a fill, not a product: inf * 0 is NaN
             continue
         for k in range(K.shape[0]):
             idx = (~keep[k]).nonzero().squeeze(-1)
@@ -463,10 +471,6 @@ def _solve_log(C: Tensor, a: Tensor, b: Tensor, la: Tensor, lb: Tensor, keep_r: 
 def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor,
           blocked: Tensor | None = None) -> Tensor:
     """The plan for potentials alpha, beta, with padded rows and columns (and masked entries) exactly 0."""
-    P = _kernel(alpha, beta, C, eps, blocked)
-    # broadcast in-place products: no full-size boolean mask
-    if not keep_r.all():
-        P.mul_(keep_r.unsqueeze(-1).to(P.dtype))
-    if not keep_c.all():
-        P.mul_(keep_c.unsqueeze(-2).to(P.dtype))
+    P = _kernel(alpha, beta, C, eps, blocked, keep_r, keep_c)
+    _zero_padding_(P, keep_r, keep_c)
     return P
