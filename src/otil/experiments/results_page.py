@@ -163,12 +163,15 @@ def cells() -> dict[str, list[Cell]]:
                            "otil --preprocessor tcn_encoder": [reacher + f"reacher_otil_tcn_s{s}" for s in range(2)]}),
         ],
         "atari": [
-            from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k)", 4,
+            from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k; 3 evaluation episodes of the greedy policy: "
+                          "motion_encoder's seed 4 evaluated 21.7 at 450k frames and 0.7 at 500k, while its training "
+                          "episodes of the last 100k frames average 18.0, the 4 seeds' 17.6-21.1)", 4,
                           {"rl": ["atari_freeway/dqn_450k"], "otil": ["atari_freeway/otil_500k"],
                            "otil --preprocessor tcn_encoder": ["atari_freeway/otil_tcn_500k"],
                            "otil --preprocessor motion_encoder": ["atari_freeway/otil_motionconv_500k",
                                                                   "atari_freeway/otil_motionconv_500k_s1",
-                                                                  "atari_freeway/otil_motionconv_500k_s2"],
+                                                                  "atari_freeway/otil_motionconv_500k_s2",
+                                                                  "atari_freeway/otil_motion_warm_500k_s4"],
                            "otil --preprocessor motion_encoder, its first version (an MLP, 01092a1)":
                                ["atari_freeway/otil_motion_500k"]}),
         ],
