@@ -69,24 +69,25 @@ def _mvT_torch(K: Tensor, u: Tensor) -> Tensor:
     return torch.bmm(u.unsqueeze(-2), K).squeeze(-2)
 
 
-def _kernel(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, blocked: Tensor | None = None,
-            keep_r: Tensor | None = None, keep_c: Tensor | None = None) -> Tensor:
-    """exp(alpha_i + beta_j - C_ij / eps), floored at exp(_LOG_FLOOR); potentials in units of eps.
+def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor,
+          blocked: Tensor | None = None) -> Tensor:
+    """The plan (or a kernel to rebuild from) exp(alpha_i + beta_j - C_ij / eps), floored at exp(_LOG_FLOOR);
+    potentials in units of eps; exactly 0 in padded rows and columns and where ``blocked`` is True.
 
-    Built in one new tensor with in-place passes; exactly 0 where ``blocked`` (a boolean mask) is True
-    (set before exp: potentials can be large there, and exp would overflow). Padded rows and columns
-    (False in ``keep_r`` / ``keep_c``) enter at -inf, so they come out at the floor, never inf (a padded
-    column's potential is 0 while a row's reaches C / eps, about 200 for the cosine cost at eps 0.01: its
-    exp overflowed float32, and a product zeroing it made NaN); the caller zeroes them.
+    Built in one new tensor with in-place passes. Blocked entries and padded lines go to -inf before the exp:
+    potentials can be large there (a padded column's potential is 0 while a row's reaches C / eps, about 200
+    for the cosine cost at eps 0.01), and exp would overflow float32 (and a product zeroing it make NaN).
     """
-    if keep_r is not None:
+    if not bool(keep_r.all()):
         alpha = alpha.masked_fill(~keep_r, -math.inf)
-    if keep_c is not None:
+    if not bool(keep_c.all()):
         beta = beta.masked_fill(~keep_c, -math.inf)
     X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps).clamp_(min=_LOG_FLOOR)
     if blocked is not None:
         X.masked_fill_(blocked, -math.inf)
-    return _exp_(X)
+    P = _exp_(X)
+    _zero_padding_(P, keep_r, keep_c)  # the clamp lifted padding to the floor
+    return P
 
 
 def _exp_(X: Tensor) -> Tensor:
@@ -335,8 +336,7 @@ def _solve(
                     K.mul_(as_t(u).unsqueeze(-1)).mul_(as_t(v).unsqueeze(-2))
                     _floor_(K, blocked, keep_r, keep_c)
                 else:
-                    K = _kernel(alpha, beta, C, eps, blocked, keep_r, keep_c)
-                    _zero_padding_(K, keep_r, keep_c)
+                    K = _plan(alpha, beta, C, eps, keep_r, keep_c, blocked)
                 Kx = K.numpy() if cpu else K
                 u, v = xp.ones_like(a_x), xp.ones_like(b_x)
                 Kv = mv(Kx, v)
@@ -468,9 +468,3 @@ def _solve_log(C: Tensor, a: Tensor, b: Tensor, la: Tensor, lb: Tensor, keep_r: 
     return P, it, marginal_error(P, a, b)
 
 
-def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, keep_c: Tensor,
-          blocked: Tensor | None = None) -> Tensor:
-    """The plan for potentials alpha, beta, with padded rows and columns (and masked entries) exactly 0."""
-    P = _kernel(alpha, beta, C, eps, blocked, keep_r, keep_c)
-    _zero_padding_(P, keep_r, keep_c)
-    return P
