@@ -27,6 +27,7 @@ nav:
       - Atari: benchmarks/atari.md
       - Experts: benchmarks/experts.md
       - State backbone (SAC): benchmarks/sac_states.md
+      - Early phase from states: benchmarks/early_phase.md
       - Imitation from states: benchmarks/imitation.md
       - Every reward: benchmarks/rewards.md
       - Sweeps: benchmarks/sweeps.md
