@@ -156,11 +156,11 @@ def cells() -> dict[str, list[Cell]]:
                            "otil --preprocessor tcn_encoder": [issue42 + f"cartpole_otil_tcn_pen1e-3_s{s}" for s in range(3)],
                            "otil, ATC's temporal contrast (--embedding contrast)": [issue42 + "cartpole_otil_atc_s0"]}),
             from_run_logs("reacher_easy", "reacher_easy, 64 px, 100k frames, repeat 4, --config pixels-cpu (5 evaluation "
-                          "episodes, each near 0 or 900: imitation seed 0's evaluations were 0-10 until 90k frames, where "
-                          "its run was stopped, its training episodes of the last 20k frames average 53; seed 1's were 0 "
-                          "from 30k frames to 100k)", 4,
+                          "episodes, each near 0 or 900: imitation seed 0's evaluations were 0-10 from 10k to 90k frames "
+                          "and 381 at 100k, its training episodes of the last 20k frames average 53; seeds 1 and 2 were "
+                          "at 0-25 from 30k frames to 100k and end at 0)", 4,
                           {"rl": [reacher + f"reacher_drq_s{s}" for s in range(3)],
-                           "otil --preprocessor tcn_encoder": [reacher + f"reacher_otil_tcn_s{s}" for s in range(2)]}),
+                           "otil --preprocessor tcn_encoder": [reacher + f"reacher_otil_tcn_s{s}" for s in range(3)]}),
         ],
         "atari": [
             from_run_logs("Freeway", "Freeway, 500k frames (DQN: 450k; 3 evaluation episodes of the greedy policy: "
