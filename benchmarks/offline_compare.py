@@ -92,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                         s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
                                     checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
                     final = s["final_eval_return"]
+                    if s.get("interrupted") or final is None:  # Ctrl-C or SIGTERM: checkpointed, not finished
+                        print(f"stopped in {run}; rerun the same command to continue", flush=True)
+                        return 130
                 finals.append(float(final))
             agree = (label_record(path) or {}).get("agreement_with_true_rewards", {}) if name != "true" else \
                 {"per_episode_return": 1.0, "per_step": 1.0}

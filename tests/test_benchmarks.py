@@ -228,3 +228,30 @@ def test_the_offline_grid_puts_each_labellings_screen_beside_its_learners_return
     assert os.path.getsize(tmp_path / "offline_compare.png") > 0
     assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr", "otil",
                       "--demos", "1", "--seeds", "0"]) == 0  # finished runs and labellings are kept, not redone
+
+
+def test_the_offline_grid_stops_cleanly_when_a_run_is_interrupted(tmp_path, monkeypatch, capsys):
+    """A learner stopped by Ctrl-C or SIGTERM returns an interrupted summary without a final return: the grid
+    says how to continue and exits 130 instead of failing on the missing number."""
+    import json
+
+    import otil.offline.run as offline_run
+    from tests.offline.test_label import _dataset
+
+    grid = _script("offline_compare", monkeypatch)
+    ddir = tmp_path / "datasets" / "cartpole_swingup"
+    ddir.mkdir(parents=True)
+    (ddir / "suite.json").write_text("{}")
+    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+
+    def stopped_offline(*, dataset, out, **kw):
+        os.makedirs(out)
+        summary = {"final_eval_return": None, "interrupted": True}
+        with open(os.path.join(out, "summary.json"), "w") as f:
+            json.dump(summary, f)
+        return summary
+
+    monkeypatch.setattr(offline_run, "offline", stopped_offline)
+    assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr",
+                      "--demos", "1", "--seeds", "0"]) == 130
+    assert "rerun the same command to continue" in capsys.readouterr().out
