@@ -78,10 +78,7 @@ def _plan(alpha: Tensor, beta: Tensor, C: Tensor, eps: float, keep_r: Tensor, ke
     potentials can be large there (a padded column's potential is 0 while a row's reaches C / eps, about 200
     for the cosine cost at eps 0.01), and exp would overflow float32 (and a product zeroing it make NaN).
     """
-    if not bool(keep_r.all()):
-        alpha = alpha.masked_fill(~keep_r, -math.inf)
-    if not bool(keep_c.all()):
-        beta = beta.masked_fill(~keep_c, -math.inf)
+    alpha, beta = alpha.masked_fill(~keep_r, -math.inf), beta.masked_fill(~keep_c, -math.inf)
     X = torch.add(alpha.unsqueeze(-1), beta.unsqueeze(-2)).sub_(C, alpha=1.0 / eps).clamp_(min=_LOG_FLOOR)
     if blocked is not None:
         X.masked_fill_(blocked, -math.inf)
