@@ -29,6 +29,7 @@ nav:
       - State backbone (SAC): benchmarks/sac_states.md
       - Early phase from states: benchmarks/early_phase.md
       - Imitation from states: benchmarks/imitation.md
+      - Offline imitation: benchmarks/offline.md
       - Every reward: benchmarks/rewards.md
       - Sweeps: benchmarks/sweeps.md
   - Changelog: changelog.md

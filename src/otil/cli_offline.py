@@ -51,7 +51,7 @@ def _label(args: argparse.Namespace) -> int:
         if agree["per_episode_return"] < 0:
             print("warning: these labels order the dataset's episodes opposite to their true returns; an offline "
                   "learner is likely to learn the wrong task from them. Labelling is cheap: compare other presets or "
-                  "preprocessors first (--preset P, --set preprocessor=NAME; docs/offline.md: the labellers "
+                  "preprocessors first (--preset P, --set preprocessor=NAME; docs/benchmarks/offline.md: the labellers "
                   "compared)")
     return 0
 
