@@ -40,10 +40,12 @@ def _flat(agent: SAC) -> torch.Tensor:
     return torch.cat([*parts, sd["log_alpha"].reshape(1)])
 
 
-@pytest.mark.parametrize("delay,target", [(0, -1.0), (2, -1.0), (0, -3.0)])  # delay 2: critic alone at steps 0-1
-def test_a_batched_update_is_each_seeds_own_update(monkeypatch, delay, target):
+@pytest.mark.parametrize("delay,target,ups", [(0, -1.0, 1), (2, -1.0, 1), (0, -3.0, 1), (2, -1.0, 3)])
+def test_a_batched_update_is_each_seeds_own_update(monkeypatch, delay, target, ups):
+    """delay 2: the critic alone at steps 0-1; ups 3: three updates per step, each on fresh batches."""
     monkeypatch.setattr(torch, "randn_like", torch.zeros_like)  # no policy noise: both paths deterministic
-    cfg = SACConfig(**{**asdict(CFG), "actor_delay_frames": delay, "target_entropy_per_dim": target})
+    cfg = SACConfig(**{**asdict(CFG), "actor_delay_frames": delay, "target_entropy_per_dim": target,
+                       "updates_per_step": ups})
     separate = [SAC(obs_dim=3, action_dim=2, config=cfg, action_repeat=1, seed=s) for s in SEEDS]
     batched = BatchedSAC(obs_dim=3, action_dim=2, seeds=SEEDS, config=cfg, action_repeat=1)
     for k, a in enumerate(separate):  # built as separate runs build them: the same initial weights

@@ -137,10 +137,16 @@ class BatchedSAC(StackedAgents):
         return (alpha * logp - torch.min(aq1, aq2)).mean(-1), logp.detach()
 
     def update(self, replays: list[ReplayBuffer], step: int) -> list[dict[str, float]]:
-        """One gradient step of every seed (each on a batch of its own replay); per-seed metrics."""
+        """``updates_per_step`` gradient steps of every seed (each on batches of its own replay); per-seed
+        metrics of the last."""
         batch = self._batch(replays, step)
         if batch is None:
             return [{} for _ in range(self.k)]
+        for i in range(self.config.updates_per_step):
+            metrics = self._update_once(batch if i == 0 else self._batch(replays, step), step)
+        return metrics
+
+    def _update_once(self, batch: tuple[Tensor, ...], step: int) -> list[dict[str, float]]:
         obs, action, next_obs, reward, discount = batch
         alpha = self.log_alpha.exp().detach()[:, None]  # (K, 1)
         per_seed_critic, q = self._critic_loss(obs, action, next_obs, reward, discount, alpha)

@@ -14,7 +14,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "lr": (1e-8, 1.0), "batch_size": (1, 1 << 20), "hidden_dim": (1, 1 << 16), "feature_dim": (1, 1 << 16),
     "encoder_channels": (1, 1 << 12), "discount": (0.0, 1.0), "tau": (1e-6, 1.0), "init_temperature": (1e-8, 1e3),
     "target_entropy_per_dim": (-100.0, 100.0),
-    "update_every": (1, 1 << 20), "nstep": (1, 1000),
+    "update_every": (1, 1 << 20), "updates_per_step": (1, 1000), "nstep": (1, 1000),
     "seed_frames": (0, 1 << 40), "actor_delay_frames": (0, 1 << 40), "std_schedule_steps": (1, 1 << 40), "stddev_clip": (1e-6, 10.0),
     "actor_pre_tanh_penalty": (0.0, 1e3), "temporal_contrast_weight": (0.0, 1e3),
     "eps_start": (0.0, 1.0), "eps_end": (0.0, 1.0), "eps_frames": (1, 1 << 40), "eval_eps": (0.0, 1.0),

@@ -56,6 +56,10 @@ class SACConfig:
     ``benchmarks/early_phase.py``)"""
     update_every: int = 2
     """one gradient update every this many agent steps"""
+    updates_per_step: int = 1
+    """gradient updates each time an update is due, each on a fresh mini-batch: the update-to-data ratio is
+    ``updates_per_step / update_every`` per agent step (REDQ and DroQ take 20 with many critics; more than one
+    costs that many times the update's compute per frame)"""
     seed_frames: int = 12000
     """uniformly random actions for the first frames"""
     nstep: int = 1
@@ -167,11 +171,18 @@ class SAC:
         return (alpha * logp - torch.min(aq1, aq2)).mean(), logp.detach()
 
     def update(self, replay: ReplayBuffer, step: int) -> dict[str, float]:
-        """One gradient step of critic, actor and temperature, every ``update_every`` steps (the critic's
-        alone before ``actor_delay_frames`` have passed after the seed frames)."""
+        """``updates_per_step`` gradient steps of critic, actor and temperature, every ``update_every`` steps
+        (the critic's alone before ``actor_delay_frames`` have passed after the seed frames); the last one's
+        metrics."""
         c = self.config
         if step % c.update_every or len(replay) < c.batch_size or step < self.seed_steps:
             return {}
+        for _ in range(c.updates_per_step):
+            metrics = self._update_once(replay, step)
+        return metrics
+
+    def _update_once(self, replay: ReplayBuffer, step: int) -> dict[str, float]:
+        c = self.config
         b = replay.sample(c.batch_size, self.rng, self.device)
         obs = b.obs.float()
         alpha = self.log_alpha.exp().detach()
