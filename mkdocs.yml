@@ -29,6 +29,8 @@ nav:
       - State backbone (SAC): benchmarks/sac_states.md
       - Early phase from states: benchmarks/early_phase.md
       - Imitation from states: benchmarks/imitation.md
+      - Imitation on DDPG: benchmarks/imitation_ddpg.md
+      - How rewards rank episodes: benchmarks/ranking.md
       - Offline imitation: benchmarks/offline.md
       - Every reward: benchmarks/rewards.md
       - Sweeps: benchmarks/sweeps.md
