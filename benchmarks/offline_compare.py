@@ -3,7 +3,7 @@
 Run:  python benchmarks/offline_compare.py --out offline_grid [--tasks cartpole_swingup walker_walk cheetah_run]
           [--presets otr otil pwil sil gwil gdtw temporal_ot orca min_distance segment_matching] [--demos 1 10]
           [--seeds 0 1 2]
-          [--dataset medium_replay] [--updates 100000] [--medium-frames 50000]
+          [--dataset medium_replay] [--updates 100000] [--medium-frames 50000] [--report]
 
 For each task: the D4RL-like suite from otil's expert (`otil dataset suite`, made once), the chosen dataset
 labelled by every preset against the first 1 and 10 shipped demos (`otil label --set num_demos=N`), and one
@@ -13,7 +13,9 @@ command to continue. Writes OUT/offline_compare.csv (one row per task, labeller,
 return over seeds, its seeds, the ratio to IQL on the true rewards, and how the labels rank against the
 file's true rewards, Spearman's rho per episode return and per step, from the label record) and
 OUT/offline_compare.png (the ratios per task; and each labelling's ratio against its per-episode rho, the
-screen `otil label` prints), and prints the table.
+screen `otil label` prints), and prints the table. Each ratio is over the seeds the labelling and IQL on the
+true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of the runs finished so
+far (a labelling with no finished seed is left out), while a grid runs or after it stopped.
 """
 
 from __future__ import annotations
@@ -31,14 +33,14 @@ sys.path.insert(0, os.path.join(ROOT, "src"))
 from otil.rewards.presets import PRESETS  # noqa: E402
 
 
-def finished(run: str) -> float | None:
-    """The final return of a finished offline run, else None."""
+def finished(run: str) -> dict | None:
+    """The summary of a finished offline run (its final return and updates), else None."""
     try:
         with open(os.path.join(run, "summary.json")) as f:
             s = json.load(f)
     except (OSError, ValueError):
         return None
-    return None if s.get("interrupted") else s.get("final_eval_return")
+    return None if s.get("interrupted") or s.get("final_eval_return") is None else s
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-every", type=int, default=10_000)
     ap.add_argument("--medium-frames", type=int, default=50_000)
     ap.add_argument("--episodes", type=int, default=100, help="episodes per policy in the suite")
+    ap.add_argument("--report", action="store_true",
+                    help="train and label nothing: write the table and plot of the runs finished so far")
     args = ap.parse_args(argv)
 
     from otil.offline.label import label_dataset, label_record
@@ -65,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     for task in args.tasks:
         ddir = os.path.join(args.out, "datasets", task)
         if not os.path.exists(os.path.join(ddir, "suite.json")):
+            if args.report:
+                continue
             make_suite(env_id=f"dmc:{task}", expert=os.path.join(ROOT, "data", "experts", task), out=ddir,
                        medium_frames=args.medium_frames, episodes=args.episodes, progress=LINES)
         source = os.path.join(ddir, f"{args.dataset}.hdf5")
@@ -74,37 +80,52 @@ def main(argv: list[str] | None = None) -> int:
             for n in args.demos:
                 path = os.path.join(ddir, f"{args.dataset}_{preset}_d{n}.hdf5")
                 if not os.path.exists(path):
+                    if args.report:
+                        continue
                     res = label_dataset(source, demos=demos, out=path, preset=preset, overrides={"num_demos": n},
                                         progress=False)
                     print(f"{task}: labelled {args.dataset} with {preset} ({n} demos): {res['steps_per_s']:.0f} "
                           "steps/s", flush=True)
                 labels.append((preset, n, path))
         for name, n, path in labels:
-            finals = []
+            finals: dict[int, float] = {}
+            updates = set()
             for seed in args.seeds:
                 run = os.path.join(args.out, "runs", task, args.dataset, f"{name}_d{n}", f"seed_{seed}")
-                final = finished(run)
-                if final is None:
+                s = finished(run)
+                if s is None and args.report:
+                    continue
+                if s is None:
                     print(f"{task} {name} ({n} demos) seed {seed}", flush=True)
                     if os.path.exists(os.path.join(run, "checkpoint.pt")):
                         s = resume_offline(run, updates=args.updates, progress=LINES)
                     else:
                         s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
                                     checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
-                    final = s["final_eval_return"]
-                    if s.get("interrupted") or final is None:  # Ctrl-C or SIGTERM: checkpointed, not finished
+                    if s.get("interrupted") or s.get("final_eval_return") is None:  # Ctrl-C, SIGTERM: checkpointed
                         print(f"stopped in {run}; rerun the same command to continue", flush=True)
                         return 130
-                finals.append(float(final))
+                finals[seed] = float(s["final_eval_return"])
+                updates.add(s.get("updates", args.updates))
+            if not finals:
+                continue
             agree = (label_record(path) or {}).get("agreement_with_true_rewards", {}) if name != "true" else \
                 {"per_episode_return": 1.0, "per_step": 1.0}
             rows.append({"task": task, "dataset": args.dataset, "labeller": name, "demos": n, "seeds": len(finals),
-                         "updates": args.updates, "mean_final_return": sum(finals) / len(finals),
-                         "finals": " ".join(f"{x:.1f}" for x in finals),
-                         "rho_episode_return": agree.get("per_episode_return"), "rho_step": agree.get("per_step")})
-    true = {r["task"]: r["mean_final_return"] for r in rows if r["labeller"] == "true"}
+                         "updates": " ".join(str(u) for u in sorted(updates)),
+                         "mean_final_return": sum(finals.values()) / len(finals),
+                         "finals": " ".join(f"{x:.1f}" for x in finals.values()),
+                         "rho_episode_return": agree.get("per_episode_return"), "rho_step": agree.get("per_step"),
+                         "_finals": finals})
+    true = {r["task"]: r["_finals"] for r in rows if r["labeller"] == "true"}
     for r in rows:
-        r["ratio_to_true_rewards"] = r["mean_final_return"] / true[r["task"]] if true[r["task"]] else float("nan")
+        finals = r.pop("_finals")
+        both = [k for k in finals if k in true.get(r["task"], {})]  # the same seeds on both sides
+        base = sum(true[r["task"]][k] for k in both) / len(both) if both else 0.0
+        r["ratio_to_true_rewards"] = sum(finals[k] for k in both) / len(both) / base if base else float("nan")
+    if not rows:
+        print(f"no finished run under {args.out}")
+        return 1
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "offline_compare.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

@@ -255,3 +255,49 @@ def test_the_offline_grid_stops_cleanly_when_a_run_is_interrupted(tmp_path, monk
     assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr",
                       "--demos", "1", "--seeds", "0"]) == 130
     assert "rerun the same command to continue" in capsys.readouterr().out
+
+
+def test_the_offline_grid_reports_its_finished_runs_over_the_seeds_both_sides_have(tmp_path, monkeypatch, capsys):
+    """--report labels and trains nothing: it tables the finished runs, leaves out a labelling without one and
+    takes each ratio over the seeds the labelling and IQL on the true rewards share."""
+    import csv
+    import json
+
+    import otil.offline.run as offline_run
+    from tests.offline.test_label import _dataset
+
+    grid = _script("offline_compare", monkeypatch)
+    ddir = tmp_path / "datasets" / "cartpole_swingup"
+    ddir.mkdir(parents=True)
+    (ddir / "suite.json").write_text("{}")
+    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+
+    def fake_offline(*, dataset, out, **kw):
+        os.makedirs(out)
+        summary = {"final_eval_return": {"true": 200.0, "otr": 180.0}[out.split(os.sep)[-2].rsplit("_d", 1)[0]],
+                   "updates": 500, "interrupted": False}
+        with open(os.path.join(out, "summary.json"), "w") as f:
+            json.dump(summary, f)
+        return summary
+
+    monkeypatch.setattr(offline_run, "offline", fake_offline)
+    args = ["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--demos", "1"]
+    assert grid.main([*args, "--presets", "otr", "--seeds", "0"]) == 0
+    seed1 = tmp_path / "runs" / "cartpole_swingup" / "medium_replay" / "true_d0" / "seed_1"
+    seed1.mkdir()
+    (seed1 / "summary.json").write_text(json.dumps({"final_eval_return": 100.0, "updates": 500}))
+
+    def no_training(**kw):
+        raise AssertionError("--report trained")
+
+    monkeypatch.setattr(offline_run, "offline", no_training)
+    assert grid.main([*args, "--presets", "otr", "otil", "--seeds", "0", "1", "--report"]) == 0
+    with open(tmp_path / "offline_compare.csv") as f:
+        rows = {r["labeller"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"true", "otr"}  # otil was never labelled: left out, not labelled now
+    assert not (ddir / "medium_replay_otil_d1.hdf5").exists()
+    assert rows["true"]["seeds"] == "2" and float(rows["true"]["mean_final_return"]) == pytest.approx(150.0)
+    assert rows["otr"]["seeds"] == "1" and float(rows["otr"]["ratio_to_true_rewards"]) == pytest.approx(0.9)
+    assert rows["otr"]["updates"] == "500"
+    assert grid.main(["--out", str(tmp_path / "empty"), "--tasks", "cartpole_swingup", "--report"]) == 1
+    assert "no finished run" in capsys.readouterr().out
