@@ -189,6 +189,19 @@ def test_the_early_phase_table_sets_the_reward_per_step_beside_alpha_times_entro
     assert rows[1]["true_return"] == pytest.approx(25.0) and rows[1]["imitation_return"] == pytest.approx(-30.0)
 
 
+def _offline_grid(tmp_path, monkeypatch):
+    """benchmarks/offline_compare.py, and a grid directory whose suite is made (a small medium-replay set):
+    only the labelling and learning remain."""
+    from tests.offline.test_label import _dataset
+
+    grid = _script("offline_compare", monkeypatch)
+    ddir = tmp_path / "datasets" / "cartpole_swingup"
+    ddir.mkdir(parents=True)
+    (ddir / "suite.json").write_text("{}")
+    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+    return grid, ddir
+
+
 def test_the_offline_grid_puts_each_labellings_screen_beside_its_learners_return(tmp_path, monkeypatch, capsys):
     """benchmarks/offline_compare.py labels a suite's dataset with each preset, trains a learner per labelling
     and seed, and writes the ratios to the true rewards with the labels' rank correlations from the label
@@ -198,13 +211,7 @@ def test_the_offline_grid_puts_each_labellings_screen_beside_its_learners_return
 
     import otil.offline.run as offline_run
     from otil.offline.label import label_record
-    from tests.offline.test_label import _dataset
-
-    grid = _script("offline_compare", monkeypatch)
-    ddir = tmp_path / "datasets" / "cartpole_swingup"
-    ddir.mkdir(parents=True)
-    (ddir / "suite.json").write_text("{}")  # the suite is made: only the labelling and learning remain
-    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+    grid, ddir = _offline_grid(tmp_path, monkeypatch)
     finals = {"true": 200.0, "otr": 180.0, "otil": 50.0}
 
     def fake_offline(*, dataset, out, **kw):
@@ -236,13 +243,7 @@ def test_the_offline_grid_stops_cleanly_when_a_run_is_interrupted(tmp_path, monk
     import json
 
     import otil.offline.run as offline_run
-    from tests.offline.test_label import _dataset
-
-    grid = _script("offline_compare", monkeypatch)
-    ddir = tmp_path / "datasets" / "cartpole_swingup"
-    ddir.mkdir(parents=True)
-    (ddir / "suite.json").write_text("{}")
-    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+    grid, ddir = _offline_grid(tmp_path, monkeypatch)
 
     def stopped_offline(*, dataset, out, **kw):
         os.makedirs(out)
@@ -264,13 +265,7 @@ def test_the_offline_grid_reports_its_finished_runs_over_the_seeds_both_sides_ha
     import json
 
     import otil.offline.run as offline_run
-    from tests.offline.test_label import _dataset
-
-    grid = _script("offline_compare", monkeypatch)
-    ddir = tmp_path / "datasets" / "cartpole_swingup"
-    ddir.mkdir(parents=True)
-    (ddir / "suite.json").write_text("{}")
-    _dataset(str(ddir / "medium_replay.hdf5"), episodes=5, T=40)
+    grid, ddir = _offline_grid(tmp_path, monkeypatch)
 
     def fake_offline(*, dataset, out, **kw):
         os.makedirs(out)
