@@ -243,6 +243,7 @@ def test_the_offline_grid_stops_cleanly_when_a_run_is_interrupted(tmp_path, monk
     import json
 
     import otil.offline.run as offline_run
+
     grid, ddir = _offline_grid(tmp_path, monkeypatch)
 
     def stopped_offline(*, dataset, out, **kw):
@@ -265,6 +266,7 @@ def test_the_offline_grid_reports_its_finished_runs_over_the_seeds_both_sides_ha
     import json
 
     import otil.offline.run as offline_run
+
     grid, ddir = _offline_grid(tmp_path, monkeypatch)
 
     def fake_offline(*, dataset, out, **kw):
