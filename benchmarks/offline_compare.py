@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import sys
 
@@ -151,9 +152,12 @@ def plot(rows: list[dict], path: str) -> None:
         rs = [r for r in rows if r["task"] == task]
         ax.bar(range(len(rs)), [r["ratio_to_true_rewards"] for r in rs])
         ax.axhline(0.9, color="k", ls="--", lw=1, label="0.9 of IQL on true rewards")
+        top = max([r["ratio_to_true_rewards"] for r in rs if math.isfinite(r["ratio_to_true_rewards"])] + [1.0])
+        ax.set_ylim(0, 1.3 * top)  # room for the legend above the bars
         ax.set_xticks(range(len(rs)), [f"{r['labeller']}" + (f" ({r['demos']})" if r["demos"] else "") for r in rs],
                       rotation=60, ha="right", fontsize=8)
-        ax.set_title(f"{task}, {rs[0]['dataset']}, {rs[0]['seeds']} seeds")
+        n = rs[0]["seeds"]
+        ax.set_title(f"{task}, {rs[0]['dataset']}, {n} seed{'s' if n != 1 else ''}\nIQL, {rs[0]['updates']} updates", fontsize=10)
         ax.set_ylabel("final return / IQL on true rewards")
         ax.legend(fontsize=8)
     ax = axes[0][-1]  # the screen: does the labels' ranking of the true returns predict the learner's return?
