@@ -58,8 +58,8 @@ class SACConfig:
     """one gradient update every this many agent steps"""
     updates_per_step: int = 1
     """gradient updates each time an update is due, each on a fresh mini-batch: the update-to-data ratio is
-    ``updates_per_step / update_every`` per agent step (REDQ and DroQ take 20 with many critics; more than one
-    costs that many times the update's compute per frame)"""
+    ``updates_per_step / update_every`` per agent step (REDQ and DroQ take 20, with a critic ensemble or dropout
+    to keep it stable; more than one costs that many times the update's compute per frame)"""
     seed_frames: int = 12000
     """uniformly random actions for the first frames"""
     nstep: int = 1
