@@ -41,7 +41,12 @@ def finished(run: str) -> dict | None:
             s = json.load(f)
     except (OSError, ValueError):
         return None
-    return None if s.get("interrupted") or s.get("final_eval_return") is None else s
+    return s if complete(s) else None
+
+
+def complete(summary: dict) -> bool:
+    """Whether a learner's summary is of a finished run (not stopped by Ctrl-C or SIGTERM, a final return)."""
+    return not summary.get("interrupted") and summary.get("final_eval_return") is not None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,16 +99,16 @@ def main(argv: list[str] | None = None) -> int:
             for seed in args.seeds:
                 run = os.path.join(args.out, "runs", task, args.dataset, f"{name}_d{n}", f"seed_{seed}")
                 s = finished(run)
-                if s is None and args.report:
-                    continue
                 if s is None:
+                    if args.report:
+                        continue
                     print(f"{task} {name} ({n} demos) seed {seed}", flush=True)
                     if os.path.exists(os.path.join(run, "checkpoint.pt")):
                         s = resume_offline(run, updates=args.updates, progress=LINES)
                     else:
                         s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
                                     checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
-                    if s.get("interrupted") or s.get("final_eval_return") is None:  # Ctrl-C, SIGTERM: checkpointed
+                    if not complete(s):  # Ctrl-C or SIGTERM: checkpointed, not finished
                         print(f"stopped in {run}; rerun the same command to continue", flush=True)
                         return 130
                 finals[seed] = float(s["final_eval_return"])
@@ -122,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         finals = r.pop("_finals")
         both = [k for k in finals if k in true.get(r["task"], {})]  # the same seeds on both sides
-        base = sum(true[r["task"]][k] for k in both) / len(both) if both else 0.0
-        r["ratio_to_true_rewards"] = sum(finals[k] for k in both) / len(both) / base if base else float("nan")
+        base = sum(true[r["task"]][k] for k in both)
+        r["ratio_to_true_rewards"] = sum(finals[k] for k in both) / base if base else float("nan")
     if not rows:
         print(f"no finished run under {args.out}")
         return 1
