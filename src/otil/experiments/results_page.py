@@ -34,7 +34,7 @@ PAGE = os.path.join(ROOT, "docs", "results.md")
 README = os.path.join(ROOT, "README.md")
 #: the README's five rows: (setting, index of the cell in its table, method); its column is OTIL's, so each
 #: method is an OTIL run (the pixel row: the best pixel preset)
-README_ROWS = (("states", 0, "otil"), ("states", 5, "otil"), ("states", 6, "otil"),
+README_ROWS = (("states", 0, "otil"), ("states", 6, "otil"), ("states", 7, "otil"),
                ("pixels", 0, "otil --preprocessor tcn_encoder"),
                ("atari", 0, "otil --preprocessor motion_encoder"))
 
@@ -148,6 +148,12 @@ def cells() -> dict[str, list[Cell]]:
                            "otil-scale=30": [f"sac_states_issue43/otil_walker_scale30_200k/seed_{s}" for s in range(3)],
                            "otil-scale=180": [f"sac_states_issue43/otil_walker_scale180/seed_{s}" for s in range(3)]},
                           at_frame=200_000),
+            from_run_logs("walker_walk", "walker_walk, 300k frames, SAC 256, one update per agent step (--config "
+                          "states-cpu): the runs of (5) resumed to 300k; the true reward on this backbone stopped at "
+                          "200k (its score in (5))", 2,
+                          {"otil-scale=30": [f"sac_states_issue43/otil_walker_scale30_200k/seed_{s}" for s in range(3)],
+                           "otil-scale=180": [f"sac_states_issue43/otil_walker_scale180/seed_{s}" for s in range(3)]},
+                          at_frame=300_000),
             from_rewards_csv("rewards_runs_walker.csv", "walker_walk", "walker_walk, 300k frames, SAC 256", 2,
                              ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "segment_matching",
                               "temporal_ot", "pwil", "dac", "sil", "min_distance")),
