@@ -59,7 +59,9 @@ class SACConfig:
     updates_per_step: int = 1
     """gradient updates each time an update is due, each on a fresh mini-batch: the update-to-data ratio is
     ``updates_per_step / update_every`` per agent step (REDQ and DroQ take 20, with a critic ensemble or dropout
-    to keep it stable; more than one costs that many times the update's compute per frame)"""
+    to keep it stable; more than one costs that many times the update's compute per frame). Measured at 2 with
+    `--scale 30` from states: ahead in the first half of 100k frames on cartpole_swingup and walker_walk, level
+    at 100k (docs/benchmarks/early_phase.md)"""
     seed_frames: int = 12000
     """uniformly random actions for the first frames"""
     nstep: int = 1
