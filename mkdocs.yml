@@ -22,6 +22,7 @@ nav:
   - Benchmarks (development record):
       - benchmarks.md
       - Rewarder speed: benchmarks/rewarder.md
+      - Exact and GW solvers: benchmarks/exact_solvers.md
       - Training throughput: benchmarks/throughput.md
       - Pixels: benchmarks/pixels.md
       - Atari: benchmarks/atari.md

@@ -20,6 +20,27 @@ def test_emd_matches_linear_sum_assignment(rng, n):
         np.testing.assert_allclose(P[k].numpy(), ref)
 
 
+def test_emd_without_the_assignment_shortcut_is_the_same_optimum(rng, monkeypatch):
+    """assignment=False (the network simplex, as Gromov-Wasserstein's directions take it) on square uniform
+    problems: no assignment solve, the assignment's optimal value, and a plan that is a permutation over n."""
+    import sys
+
+    emd_module = sys.modules["otil.ot.emd"]  # the module (otil.ot exports the function under its name)
+
+    def refuse(C):
+        raise AssertionError("assignment=False called the assignment solver")
+
+    monkeypatch.setattr(emd_module, "linear_sum_assignment", refuse)
+    n = 30
+    C = rng.uniform(0, 2, size=(2, n, n))
+    C[1] = np.round(C[1], 1)  # many ties, as in a GW direction
+    P = emd(torch.tensor(C), assignment=False).numpy()
+    for k in range(2):
+        r, c = linear_sum_assignment(C[k])
+        assert (P[k] * C[k]).sum() == pytest.approx(C[k][r, c].sum() / n, rel=1e-12)
+        assert np.allclose(np.sort(P[k].ravel())[-n:], 1 / n) and np.allclose(P[k].sum(0), 1 / n)
+
+
 def test_emd_general_weights_and_padding_match_pot(rng):
     C = rng.uniform(0, 2, size=(2, 8, 11))
     a = np.zeros((2, 8)); a[0] = rng.uniform(size=8); a[1, :5] = rng.uniform(size=5)

@@ -38,13 +38,12 @@ def gw_energy(C1: Tensor, C2: Tensor, P: Tensor) -> Tensor:
     return (quadratic_tensor(C1, C2, P) * P).sum((-2, -1))
 
 
-def _line_search(C1: Tensor, C2: Tensor, G: Tensor, D: Tensor, L: Tensor) -> Tensor:
-    """argmin_{t in [0, 1]} E(G + t D) for a feasible direction D (marginals of D are 0).
+def _line_search(CDC: Tensor, G: Tensor, D: Tensor, L: Tensor) -> Tensor:
+    """argmin_{t in [0, 1]} E(G + t D) for a feasible direction D (marginals of D are 0), given CDC = C1 D C2.
 
     E(G + tD) = E(G) + t (<L(G), D> - 2 <C1 D C2, G>) - 2 t^2 <C1 D C2, D>,
     since the linear part of L depends on the marginals only.
     """
-    CDC = C1 @ D @ C2
     quad = -2.0 * (CDC * D).sum((-2, -1))
     lin = (L * D).sum((-2, -1)) - 2.0 * (CDC * G).sum((-2, -1))
     t_vertex = (-lin / (2.0 * quad)).clamp(0.0, 1.0)
@@ -86,10 +85,13 @@ def gw(
     it = 0
     for it in range(1, max_iter + 1):
         if eps is None:
-            D = emd(2.0 * L, a, b) - G
-            t = _line_search(C1, C2, G, D, L)
-            G = G + t[..., None, None] * D
-            L = quadratic_tensor(C1, C2, G)
+            D = emd(2.0 * L, a, b, assignment=False) - G  # the network simplex: faster here (emd's doc)
+            CDC = C1 @ D @ C2
+            t = _line_search(CDC, G, D, L)[..., None, None]
+            G = G + t * D
+            # L(G + tD) = L(G) - 2t C1 D C2: D has zero marginals, so only L's product term moves. The one
+            # product per iteration (the line search's) serves both; POT's loop computes two.
+            L = L - 2.0 * t * CDC
             new = (L * G).sum((-2, -1))
             delta = (energy - new).abs()
             done = ((delta <= tol * new.abs()) | (delta <= tol)).all()
