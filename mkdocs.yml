@@ -22,6 +22,7 @@ nav:
   - Benchmarks (development record):
       - benchmarks.md
       - Rewarder speed: benchmarks/rewarder.md
+      - Labelling speed: benchmarks/labelling.md
       - Exact and GW solvers: benchmarks/exact_solvers.md
       - Training throughput: benchmarks/throughput.md
       - Pixels: benchmarks/pixels.md
@@ -34,6 +35,7 @@ nav:
       - How rewards rank episodes: benchmarks/ranking.md
       - Offline imitation: benchmarks/offline.md
       - Every reward: benchmarks/rewards.md
+      - Stable-Baselines3 on otil's rewards: benchmarks/sb3.md
       - Sweeps: benchmarks/sweeps.md
   - Changelog: changelog.md
   - API:
