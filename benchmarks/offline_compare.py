@@ -12,7 +12,7 @@ under --out and skipped when already there (a finished run), resumed when interr
 command to continue. Writes OUT/offline_compare.csv (one row per task, labeller, demos: the mean final true
 return over seeds, its seeds, the ratio to IQL on the true rewards, and how the labels rank against the
 file's true rewards, Spearman's rho per episode return and per step, from the label record) and
-OUT/offline_compare.png (the ratios per task; and each labelling's ratio against its per-episode rho, the
+OUT/offline_compare.png (the ratios per task, a dot per seed; and each labelling's ratio against its per-episode rho, the
 screen `otil label` prints), and prints the table. Each ratio is over the seeds the labelling and IQL on the
 true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of the runs finished so
 far (a labelling with no finished seed is left out), while a grid runs or after it stopped.
@@ -124,11 +124,13 @@ def main(argv: list[str] | None = None) -> int:
                          "rho_episode_return": agree.get("per_episode_return"), "rho_step": agree.get("per_step"),
                          "_finals": finals})
     true = {r["task"]: r["_finals"] for r in rows if r["labeller"] == "true"}
+    dots: list[list[float]] = []  # per row, each seed's final over the true rewards' mean (their mean: the ratio)
     for r in rows:
         finals = r.pop("_finals")
         both = [k for k in finals if k in true.get(r["task"], {})]  # the same seeds on both sides
         base = sum(true[r["task"]][k] for k in both)
         r["ratio_to_true_rewards"] = sum(finals[k] for k in both) / base if base else float("nan")
+        dots.append([finals[k] * len(both) / base for k in both] if base else [])
     if not rows:
         print(f"no finished run under {args.out}")
         return 1
@@ -141,11 +143,13 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"{r['task']:18s} {r['labeller']:18s} {r['demos']:5d} {r['seeds']:5d} {r['mean_final_return']:12.1f} "
               f"{r['ratio_to_true_rewards']:7.2f}")
-    plot(rows, os.path.join(args.out, "offline_compare.png"))
+    plot(rows, dots, os.path.join(args.out, "offline_compare.png"))
     return 0
 
 
-def plot(rows: list[dict], path: str) -> None:
+def plot(rows: list[dict], dots: list[list[float]], path: str) -> None:
+    """The ratio of each labelling per task (a bar, and a dot per seed: its final return over the true rewards'
+    mean on the same seeds), and each ratio against its labels' rank correlation."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -154,10 +158,15 @@ def plot(rows: list[dict], path: str) -> None:
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(1, len(tasks) + 1, figsize=(5 * (len(tasks) + 1), 3.6), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        rs = [r for r in rows if r["task"] == task]
+        idx = [i for i, r in enumerate(rows) if r["task"] == task]
+        rs = [rows[i] for i in idx]
         ax.bar(range(len(rs)), [r["ratio_to_true_rewards"] for r in rs])
+        for x, i in enumerate(idx):
+            ax.scatter([x] * len(dots[i]), dots[i], color="k", s=8, zorder=3,
+                       label="one seed" if x == 0 and dots[i] else None)
         ax.axhline(0.9, color="k", ls="--", lw=1, label="0.9 of IQL on true rewards")
-        top = max([r["ratio_to_true_rewards"] for r in rs if math.isfinite(r["ratio_to_true_rewards"])] + [1.0])
+        top = max([r["ratio_to_true_rewards"] for r in rs if math.isfinite(r["ratio_to_true_rewards"])]
+                  + [d for i in idx for d in dots[i]] + [1.0])
         ax.set_ylim(0, 1.3 * top)  # room for the legend above the bars
         ax.set_xticks(range(len(rs)), [f"{r['labeller']}" + (f" ({r['demos']})" if r["demos"] else "") for r in rs],
                       rotation=60, ha="right", fontsize=8)

@@ -288,7 +288,12 @@ def test_the_offline_grid_reports_its_finished_runs_over_the_seeds_both_sides_ha
         raise AssertionError("--report trained")
 
     monkeypatch.setattr(offline_run, "offline", no_training)
+    plotted = {}
+    monkeypatch.setattr(grid, "plot", lambda rows, dots, path: plotted.update(
+        {r["labeller"]: d for r, d in zip(rows, dots)}))
     assert grid.main([*args, "--presets", "otr", "otil", "--seeds", "0", "1", "--report"]) == 0
+    # the plot's dots: each seed's final over the true rewards' mean on the shared seeds; their mean is the ratio
+    assert plotted["true"] == pytest.approx([200 / 150, 100 / 150]) and plotted["otr"] == pytest.approx([0.9])
     with open(tmp_path / "offline_compare.csv") as f:
         rows = {r["labeller"]: r for r in csv.DictReader(f)}
     assert set(rows) == {"true", "otr"}  # otil was never labelled: left out, not labelled now
