@@ -13,7 +13,7 @@ walker_walk 300k and cheetah_run 500k at repeat 2; finger_spin, the fourth task
 with shipped demos, 300k at repeat 2; demos from data/demos (or ``--demos TASK=FILE``). The
 backbone is the same for every method and for the true-reward run beside them
 (``otil rl``, same seed): SAC, hidden 256, lr 3e-4, 4000 seed frames (or
-``--backbone ddpg``). Each run is its own process at one thread
+``--backbone ddpg``; ``--config states-cpu`` for the recommended state backbone, one update per agent step). Each run is its own process at one thread
 (``OMP_NUM_THREADS=1``), ``--workers`` at a time, under --out/<task>/<method>_s<seed>.
 
 ``table`` reports, per run: the final evaluation return over the true-reward
@@ -134,6 +134,8 @@ def command(a: argparse.Namespace, task: str, method: str, seed: int) -> list[st
         cmd += ["--seed-frames", str(a.seed_frames)]
     if a.backbone:
         cmd += ["--backbone", a.backbone]
+    if config := getattr(a, "config", None):
+        cmd += ["--config", config]
     cmd += ["--action-repeat", str(repeat)]
     if method != RL:
         cmd += [*variant_flags(method), "--demos", demos_file(a, task)]
@@ -385,6 +387,8 @@ def main() -> None:
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--seed-frames", type=int, default=4000)
     p.add_argument("--backbone", choices=["sac", "ddpg"], default=None)
+    p.add_argument("--config", default=None, help="an `otil --config` for every run, e.g. states-cpu (one update "
+                   "per agent step); the flags above still set width, lr and seed frames. Give it its own --csv")
     p.add_argument("--demos", nargs="+", default=None, metavar="TASK=FILE",
                    help="demo sets other than data/demos/<task>.npz, e.g. "
                         "dmc:finger_spin=data/demos/finger_spin_ddpg780.npz (the set of the finger rows of 2026-12-18)")

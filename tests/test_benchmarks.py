@@ -60,6 +60,11 @@ def test_the_long_benchmarks_skip_finished_runs_and_train_shorter_ones_on(tmp_pa
     a.demos = [f"{task}=old.npz", "dmc:cheetah_run=other.npz"]  # --demos TASK=FILE: an earlier set
     assert rewards.command(a, task, "otil", 0)[fresh.index("--demos") + 1] == "old.npz"
     assert "--demos" not in rewards.command(a, task, "rl", 0)  # the true reward needs none
+    assert "--config" not in fresh
+    a.config = "states-cpu"  # the recommended state backbone, for the true reward and the imitation alike
+    for method in ("rl", "otil"):
+        cmd = rewards.command(a, task, method, 0)
+        assert cmd[cmd.index("--config") + 1] == "states-cpu"
     warm = rewards.command(a, task, "orca@temporal_ot", 1)  # ORCA from the same seed's TemporalOT run
     assert warm[warm.index("--init-from") + 1] == rewards.run_dir(a.out, task, "temporal_ot", 1)
     assert warm[warm.index("--method") + 1] == "orca" and "--seed-frames" not in warm  # the warm start's own
