@@ -35,6 +35,7 @@ nav:
       - How rewards rank episodes: benchmarks/ranking.md
       - Offline imitation: benchmarks/offline.md
       - Every reward: benchmarks/rewards.md
+      - "Every reward: issue 21's screen": benchmarks/rewards_issue21.md
       - Stable-Baselines3 on otil's rewards: benchmarks/sb3.md
       - Sweeps: benchmarks/sweeps.md
   - Changelog: changelog.md
