@@ -170,8 +170,9 @@ def plot(rows: list[dict], dots: list[list[float]], path: str) -> None:
         ax.set_ylim(0, 1.3 * top)  # room for the legend above the bars
         ax.set_xticks(range(len(rs)), [f"{r['labeller']}" + (f" ({r['demos']})" if r["demos"] else "") for r in rs],
                       rotation=60, ha="right", fontsize=8)
-        n = rs[0]["seeds"]
-        ax.set_title(f"{task}, {rs[0]['dataset']}, {n} seed{'s' if n != 1 else ''}\nIQL, {rs[0]['updates']} updates", fontsize=10)
+        lo, hi = min(r["seeds"] for r in rs), max(r["seeds"] for r in rs)
+        seeds = f"{lo}-{hi} seeds" if lo != hi else f"{hi} seed{'s' if hi != 1 else ''}"
+        ax.set_title(f"{task}, {rs[0]['dataset']}, {seeds}\nIQL, {rs[0]['updates']} updates", fontsize=10)
         ax.set_ylabel("final return / IQL on true rewards")
         ax.legend(fontsize=8)
     ax = axes[0][-1]  # the screen: does the labels' ranking of the true returns predict the learner's return?
