@@ -34,7 +34,7 @@ PAGE = os.path.join(ROOT, "docs", "results.md")
 README = os.path.join(ROOT, "README.md")
 #: the README's five rows: (setting, index of the cell in its table, method); its column is OTIL's, so each
 #: method is an OTIL run (the pixel row: the best pixel preset)
-README_ROWS = (("states", 0, "otil"), ("states", 6, "otil"), ("states", 7, "otil"),
+README_ROWS = (("states", 0, "otil"), ("states", 7, "otil"), ("states", 8, "otil"),
                ("pixels", 0, "otil --preprocessor tcn_encoder"),
                ("atari", 0, "otil --preprocessor motion_encoder"))
 
@@ -127,6 +127,10 @@ def cells() -> dict[str, list[Cell]]:
             from_rewards_csv("rewards_runs.csv", "cartpole_swingup", "cartpole_swingup, 100k frames, repeat 8, "
                              "SAC 256 lr 3e-4", 8, ("rl", "otil", "otil-scale=30", "otil-reward_norm=auto", "pwil",
                                                     "dac", "sil", "temporal_ot")),
+            from_rewards_csv("rewards_runs_states_cpu.csv", "cartpole_swingup", "cartpole_swingup, 100k frames, "
+                             "repeat 8, SAC 256 lr 3e-4, one update per agent step (--config states-cpu): (2) on "
+                             "the recommended backbone", 8, ("rl", "otil", "otil-scale=30", "temporal_ot",
+                                                             "segment_matching", "pwil", "dac", "sil")),
             from_run_logs("cartpole_swingup", "cartpole_swingup, 100k frames, repeat 2, SAC 256, one update per "
                           "agent step (--config states-cpu)", 2,
                           {"rl": [f"sac_states_issue43/sac_cartpole_upd1_3seeds/seed_{s}" for s in range(3)],
@@ -135,7 +139,7 @@ def cells() -> dict[str, list[Cell]]:
                            "otil": [f"sac_states_issue43/otil_cartpole_upd1_3seeds/seed_{s}" for s in range(3)]},
                           at_frame=100_000),
             from_run_logs("walker_walk", "walker_walk, 100k frames, SAC 256, one update per agent step (--config "
-                          "states-cpu; otil-scale=30 on older code: the same command and seeds in (5) evaluated 354 "
+                          "states-cpu; otil-scale=30 on older code: the same command and seeds in (6) evaluated 354 "
                           "at 100k)", 2,
                           {"rl": [f"sac_states_issue43/sac_walker_upd1_s{s}" for s in range(3)],
                            "otil-scale=30": [f"sac_states_issue43/otil_walker_scale30/seed_{s}" for s in range(3)],
@@ -149,8 +153,8 @@ def cells() -> dict[str, list[Cell]]:
                            "otil-scale=180": [f"sac_states_issue43/otil_walker_scale180/seed_{s}" for s in range(3)]},
                           at_frame=200_000),
             from_run_logs("walker_walk", "walker_walk, 300k frames, SAC 256, one update per agent step (--config "
-                          "states-cpu): the runs of (5) resumed to 300k; the true reward on this backbone stopped at "
-                          "200k (its score in (5))", 2,
+                          "states-cpu): the runs of (6) resumed to 300k; the true reward on this backbone stopped at "
+                          "200k (its score in (6))", 2,
                           {"otil-scale=30": [f"sac_states_issue43/otil_walker_scale30_200k/seed_{s}" for s in range(3)],
                            "otil-scale=180": [f"sac_states_issue43/otil_walker_scale180/seed_{s}" for s in range(3)]},
                           at_frame=300_000),
