@@ -12,9 +12,9 @@ under --out and skipped when already there (a finished run), resumed when interr
 command to continue. Writes OUT/offline_compare.csv (one row per task, labeller, demos: the mean final true
 return over seeds, its seeds, the ratio to IQL on the true rewards, and how the labels rank against the
 file's true rewards, Spearman's rho per episode return and per step, from the label record) and
-OUT/offline_compare.png (the ratios per task, a dot per seed; and each labelling's ratio against its per-episode rho, the
-screen `otil label` prints), and prints the table. Each ratio is over the seeds the labelling and IQL on the
-true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of the runs finished so
+OUT/offline_compare.png (the ratios per task, a dot per seed; and each labelling's ratio against its
+per-episode rho, the screen `otil label` prints), and prints the table. Each ratio is over the seeds the
+labelling and IQL on the true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of the runs finished so
 far (a labelling with no finished seed is left out), while a grid runs or after it stopped.
 """
 

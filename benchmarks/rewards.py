@@ -13,8 +13,9 @@ walker_walk 300k and cheetah_run 500k at repeat 2; finger_spin, the fourth task
 with shipped demos, 300k at repeat 2; demos from data/demos (or ``--demos TASK=FILE``). The
 backbone is the same for every method and for the true-reward run beside them
 (``otil rl``, same seed): SAC, hidden 256, lr 3e-4, 4000 seed frames (or
-``--backbone ddpg``; ``--config states-cpu`` for the recommended state backbone, one update per agent step). Each run is its own process at one thread
-(``OMP_NUM_THREADS=1``), ``--workers`` at a time, under --out/<task>/<method>_s<seed>.
+``--backbone ddpg``; ``--config states-cpu`` for the recommended state backbone, one update per
+agent step). Each run is its own process at one thread (``OMP_NUM_THREADS=1``), ``--workers``
+at a time, under --out/<task>/<method>_s<seed>.
 
 ``table`` reports, per run: the final evaluation return over the true-reward
 run's (same seed), frames until an evaluation reaches 90% of the demos'
