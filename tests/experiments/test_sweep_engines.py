@@ -213,7 +213,9 @@ def test_submitit_engine_records_a_failing_cell_and_a_ctrl_c_stops_and_resumes_a
     # and fails in the run; with one worker it runs first, and the good cell still runs after it
     (tmp_path / "bogus.npz").write_bytes(b"not an npz")
     bad = {"env_id": ENV, "frames": 1000, "demos": str(tmp_path / "bogus.npz")}
-    _, (bad_id, good_id) = sw.plan(out, [(bad, "bad", "grid"), ({"env_id": ENV, "frames": 6000}, "good", "grid")],
+    # the good cell is long enough that a Ctrl-C after its first checkpoint lands mid-run on a loaded machine
+    # (at 6000 frames a CI run beside two training runs finished it before the signal arrived)
+    _, (bad_id, good_id) = sw.plan(out, [(bad, "bad", "grid"), ({"env_id": ENV, "frames": 12000}, "good", "grid")],
                                    defaults=TINY)
     driver = subprocess.Popen([sys.executable, "-c", "from otil.experiments import sweep as sw\n"
                                f"sw.run({out!r}, engine='submitit', progress=False, slurm={slurm!r})"],
@@ -234,10 +236,10 @@ def test_submitit_engine_records_a_failing_cell_and_a_ctrl_c_stops_and_resumes_a
     assert m["cells"][bad_id]["state"] == "failed" and "bogus" in m["cells"][bad_id]["error"], text
     good = m["cells"][good_id]
     assert good["state"] == "interrupted", text
-    assert 0 < json.load(open(os.path.join(out, good["dir"], "summary.json")))["frames"] < 6000
+    assert 0 < json.load(open(os.path.join(out, good["dir"], "summary.json")))["frames"] < 12000
     res = sw.resume(out, progress=False, engine="submitit", slurm=slurm)  # both are tried again
     m = sw.load_manifest(out)
     assert res["counts"] == {**res["counts"], "done": 1, "failed": 1} and m["cells"][bad_id]["attempts"] == 2
     assert "resuming" in open(os.path.join(out, good["dir"], "log.txt")).read()
     frames = [int(r.split(",")[0]) for r in open(os.path.join(out, good["dir"], "train.csv")).read().split()[1:]]
-    assert frames == list(range(1000, 6001, 1000))  # no gap, no duplicate
+    assert frames == list(range(1000, 12001, 1000))  # no gap, no duplicate
