@@ -34,6 +34,7 @@ nav:
       - Imitation on DDPG: benchmarks/imitation_ddpg.md
       - How rewards rank episodes: benchmarks/ranking.md
       - Offline imitation: benchmarks/offline.md
+      - "Offline imitation: history": benchmarks/offline_history.md
       - Every reward: benchmarks/rewards.md
       - "Every reward: issue 21's screen": benchmarks/rewards_issue21.md
       - Stable-Baselines3 on otil's rewards: benchmarks/sb3.md
@@ -81,3 +82,5 @@ exclude_docs: |
 not_in_nav: |
   results/*.md
   results/**/*.md
+validation:
+  anchors: warn
