@@ -153,6 +153,16 @@ def test_a_solve_at_its_iteration_cap_warns_once_and_is_counted(demos):
     assert r.last_info["non_converged"] == 2 and r.last_info["converged"] is False
 
 
+def test_a_gromov_solve_at_its_cap_says_that_its_energy_did_not_settle_not_that_its_plan_misses_masses(demos):
+    from otil.ot import ConvergenceWarning
+
+    r = make_rewarder("gwil", demos, max_iter=1)  # conditional gradient: every iterate is a coupling
+    with pytest.warns(ConvergenceWarning, match=r"\(1 iterations\) before its energy settled") as rec:
+        r(smooth_traj(30, 4, 9))
+    assert "does not match the trajectories' masses" not in str(rec[0].message)
+    assert r.last_info["marginal_error"] < 1e-6
+
+
 def test_temporal_ots_published_100_iterations_are_counted_not_warned_about(demos):
     import warnings
 

@@ -128,14 +128,14 @@ def test_batched_solve_equals_one_rewarder_per_demo(demos):
                                 "tol": 1e-6}, {"preset": "temporal_ot"}, {"solver": "dtw"}])
 def test_cpu_chunks_of_demos_equal_one_batch(kw, demos, monkeypatch):
     """On a CPU the rewarder solves the demos in chunks that fit in cache: any chunking gives one batch's rewards."""
-    import otil.rewards.rewarder as rewarder_module
+    import otil.rewards.solve as solve_module
 
     kw = dict(kw)
     preset = kw.pop("preset", "otil")
     episodes = [smooth_traj(50, 6, 9 + e) for e in range(3)]
     results = {}
     for chunk_bytes in (1, 2 * 50 * 69 * 4, 1 << 40):  # one demo, two demos (the last chunk holds one), all
-        monkeypatch.setattr(rewarder_module, "_CHUNK_BYTES", chunk_bytes)
+        monkeypatch.setattr(solve_module, "_CHUNK_BYTES", chunk_bytes)
         r = make_rewarder(preset, demos, **kw)
         calls = [r(e) for e in episodes]
         info = r.last_info
