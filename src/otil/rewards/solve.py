@@ -27,7 +27,8 @@ _ROW_COSTS_DEFAULTS = {k: p.default for k, p in inspect.signature(ot.sinkhorn_ro
 
 
 class LinearSolves:
-    """The linear solvers' path of a rewarder: Eq. (5)'s pseudo-rewards -sum_j C_ij P_ij for a batch of demos."""
+    """A rewarder's solver stage: Eq. (5)'s pseudo-rewards -sum_j C_ij P_ij of the linear solvers for a batch of
+    demos (`_pseudo`), and every solver's keyword arguments and effective settings (`solver_settings`)."""
 
     config: RewarderConfig
     device: torch.device
