@@ -14,8 +14,12 @@ return over seeds, its seeds, the ratio to IQL on the true rewards, and how the 
 file's true rewards, Spearman's rho per episode return and per step, from the label record) and
 OUT/offline_compare.png (the ratios per task, a dot per seed; and each labelling's ratio against its
 per-episode rho, the screen `otil label` prints), and prints the table. Each ratio is over the seeds the
-labelling and IQL on the true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of the runs finished so
-far (a labelling with no finished seed is left out), while a grid runs or after it stopped.
+labelling and IQL on the true rewards both have. `--report` trains and labels nothing: the table, CSV and plot of
+the runs finished so far (a labelling with no finished seed is left out), while a grid runs or after it stopped.
+
+Two cores: run two processes on one --out with disjoint --presets (each labels its own presets; the true
+rewards' runs go to whichever process reaches them first, the other skips a run the first is writing), then
+`--report` once both have ended.
 """
 
 from __future__ import annotations
@@ -70,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     from otil.offline.make import make_suite
     from otil.offline.run import offline, resume_offline
     from otil.train.loop import LINES
+    from otil.train.rundir import RunDirBusy
 
     rows = []
     for task in args.tasks:
@@ -103,11 +108,16 @@ def main(argv: list[str] | None = None) -> int:
                     if args.report:
                         continue
                     print(f"{task} {name} ({n} demos) seed {seed}", flush=True)
-                    if os.path.exists(os.path.join(run, "checkpoint.pt")):
-                        s = resume_offline(run, updates=args.updates, progress=LINES)
-                    else:
-                        s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
-                                    checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
+                    try:
+                        if os.path.exists(os.path.join(run, "checkpoint.pt")):
+                            s = resume_offline(run, updates=args.updates, progress=LINES)
+                        else:
+                            s = offline(dataset=path, out=run, updates=args.updates, eval_every=args.eval_every,
+                                        checkpoint_every=args.eval_every, seed=seed, overwrite=True, progress=LINES)
+                    except RunDirBusy:  # a second grid process on the same --out (other --presets) runs it
+                        print(f"{run} is being run by another process: skipped; --report after both end tables it",
+                              flush=True)
+                        continue
                     if not complete(s):  # Ctrl-C or SIGTERM: checkpointed, not finished
                         print(f"stopped in {run}; rerun the same command to continue", flush=True)
                         return 130

@@ -264,6 +264,58 @@ def test_the_offline_grid_stops_cleanly_when_a_run_is_interrupted(tmp_path, monk
     assert "rerun the same command to continue" in capsys.readouterr().out
 
 
+def test_the_offline_grid_leaves_a_run_that_another_grid_process_is_writing_to_it(tmp_path, monkeypatch, capsys):
+    """Two grid processes on one --out (disjoint --presets, two cores) both reach the true rewards' runs: the one
+    that finds a run locked by the other skips it and goes on, rather than failing or writing it twice."""
+    import csv
+    import json
+
+    import otil.offline.run as offline_run
+    from otil.train.rundir import claim
+
+    grid, ddir = _offline_grid(tmp_path, monkeypatch)
+    trained = []
+
+    def fake_offline(*, dataset, out, **kw):
+        with claim(out):  # as the learner: the run directory's lock first
+            trained.append(out)
+            os.makedirs(out, exist_ok=True)
+            summary = {"final_eval_return": 180.0, "interrupted": False}
+            with open(os.path.join(out, "summary.json"), "w") as f:
+                json.dump(summary, f)
+        return summary
+
+    monkeypatch.setattr(offline_run, "offline", fake_offline)
+    true_run = tmp_path / "runs" / "cartpole_swingup" / "medium_replay" / "true_d0" / "seed_0"
+    true_run.mkdir(parents=True)
+    import multiprocessing as mp
+
+    held, release = mp.Event(), mp.Event()
+    other = mp.get_context("fork").Process(target=_hold_run_lock, args=(str(true_run), held, release))
+    other.start()
+    try:
+        assert held.wait(30)
+        assert grid.main(["--out", str(tmp_path), "--tasks", "cartpole_swingup", "--presets", "otr",
+                          "--demos", "1", "--seeds", "0"]) == 0
+    finally:
+        release.set()
+        other.join(30)
+    assert "is being run by another process: skipped" in capsys.readouterr().out
+    assert [os.path.basename(os.path.dirname(t)) for t in trained] == ["otr_d1"]  # the true run was left alone
+    with open(tmp_path / "offline_compare.csv") as f:
+        rows = {r["labeller"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"otr"}
+
+
+def _hold_run_lock(run, held, release):
+    """Another grid process, writing ``run``: holds its lock until ``release``."""
+    from otil.train.rundir import claim
+
+    with claim(run):
+        held.set()
+        release.wait(60)
+
+
 def test_the_offline_grid_reports_its_finished_runs_over_the_seeds_both_sides_have(tmp_path, monkeypatch, capsys):
     """--report labels and trains nothing: it tables the finished runs, leaves out a labelling without one and
     takes each ratio over the seeds the labelling and IQL on the true rewards share."""

@@ -29,6 +29,10 @@ class RunDirError(ValueError):
     """A run directory that cannot be used as asked (holds a run, in use by another process)."""
 
 
+class RunDirBusy(RunDirError):
+    """Another process is writing the run directory (holds its lock): a grid may leave it to that process."""
+
+
 def existing_run_files(out: str) -> list[str]:
     """The run files (`RUN_FILES`) that ``out`` holds."""
     return [name for name in RUN_FILES if os.path.exists(os.path.join(out, name))]
@@ -103,7 +107,7 @@ def claim(out: str) -> Iterator[None]:
     try:
         stack.enter_context(exclusive(os.path.join(out, LOCK)))
     except Busy as busy:
-        raise RunDirError(f"{out} is being written by another otil process ({busy.holder}); wait for it, or stop "
+        raise RunDirBusy(f"{out} is being written by another otil process ({busy.holder}); wait for it, or stop "
                           f"it (Ctrl-C, or kill -INT PID) and continue with --resume {out}") from None
     with stack:
         check_no_links(out)  # before a resume appends to eval.csv or a new run clears the directory
