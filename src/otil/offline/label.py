@@ -99,8 +99,9 @@ def label_agreement(labels: list[np.ndarray], true: list[np.ndarray]) -> dict[st
     ``labels[i]`` and ``true[i]`` are episode i's per-step rewards. A figure is None where either side is
     constant (e.g. a dataset of zeros: nothing to rank) or there are fewer than 3 episodes for the returns.
     A screen, not a guarantee (docs/benchmarks/offline.md): a negative per-episode figure came before a poor offline
-    learner in 8 of the 9 labellings measured (`min_distance` from 1 demo on cartpole reached 0.91 at -0.46), and
-    on walker_walk's medium-expert set labels at +0.92 still gave IQL 0.46 of the true rewards.
+    learner (below 0.9 of IQL on the true rewards) in 13 of the 14 such labellings measured on cartpole_swingup,
+    walker_walk and cheetah_run (`min_distance` from 1 demo on cartpole reached 0.92 at -0.46), and on walker_walk's
+    medium-expert set labels at +0.92 still gave IQL 0.43 of the true rewards.
     """
     from scipy.stats import spearmanr
 
