@@ -269,11 +269,12 @@ def test_the_offline_grid_leaves_a_run_that_another_grid_process_is_writing_to_i
     that finds a run locked by the other skips it and goes on, rather than failing or writing it twice."""
     import csv
     import json
+    import multiprocessing
 
     import otil.offline.run as offline_run
     from otil.train.rundir import claim
 
-    grid, ddir = _offline_grid(tmp_path, monkeypatch)
+    grid, _ = _offline_grid(tmp_path, monkeypatch)
     trained = []
 
     def fake_offline(*, dataset, out, **kw):
@@ -288,10 +289,9 @@ def test_the_offline_grid_leaves_a_run_that_another_grid_process_is_writing_to_i
     monkeypatch.setattr(offline_run, "offline", fake_offline)
     true_run = tmp_path / "runs" / "cartpole_swingup" / "medium_replay" / "true_d0" / "seed_0"
     true_run.mkdir(parents=True)
-    import multiprocessing as mp
-
-    held, release = mp.Event(), mp.Event()
-    other = mp.get_context("fork").Process(target=_hold_run_lock, args=(str(true_run), held, release))
+    ctx = multiprocessing.get_context("fork")
+    held, release = ctx.Event(), ctx.Event()
+    other = ctx.Process(target=_hold_run_lock, args=(str(true_run), held, release))
     other.start()
     try:
         assert held.wait(30)

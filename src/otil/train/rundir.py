@@ -108,7 +108,7 @@ def claim(out: str) -> Iterator[None]:
         stack.enter_context(exclusive(os.path.join(out, LOCK)))
     except Busy as busy:
         raise RunDirBusy(f"{out} is being written by another otil process ({busy.holder}); wait for it, or stop "
-                          f"it (Ctrl-C, or kill -INT PID) and continue with --resume {out}") from None
+                         f"it (Ctrl-C, or kill -INT PID) and continue with --resume {out}") from None
     with stack:
         check_no_links(out)  # before a resume appends to eval.csv or a new run clears the directory
         clear_stale_temporaries(out)
